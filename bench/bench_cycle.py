@@ -124,7 +124,8 @@ def run(args: argparse.Namespace) -> dict:
         wait_for(lambda: health(endpoints["health_url"])["robot"]["connected"], 30, "the robot connection")
         udp_port = endpoints["haptic_udp"].rsplit(":", 1)[1]
         haptic = subprocess.Popen([sys.executable, "-m", "grasplook", "mock", "haptic", "--port", udp_port,
-                                   "--motion", "circle", "--rate", "500", "--loops", "0"], cwd=ROOT)
+                                   "--motion", "circle", "--rate", "500", "--loops", "0",
+                                   "--realtime-priority", str(args.haptic_priority)], cwd=ROOT)
         wait_for(lambda: health(endpoints["health_url"])["teleop"]["engaged"], 30, "engaged teleop")
         hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
         time.sleep(args.warmup)
@@ -155,7 +156,7 @@ def run(args: argparse.Namespace) -> dict:
     realtime = after_health.get("realtime") or {}
     return {
         "seconds": args.seconds, "perception": args.perception + (" (in thread)" if args.detector_in_thread else ""),
-        "hogs": args.hogs, "fifo": args.fifo, "cycles": result["cycles"], "missed": result["missed"],
+        "hogs": args.hogs, "fifo": args.fifo, "haptic_priority": args.haptic_priority, "cycles": result["cycles"], "missed": result["missed"],
         "unanswered": result["unanswered"], "heartbeat_gaps": result["heartbeat_gaps"],
         "reply_ms": percentiles(result["replies_ms"]),
         "over_10ms": sum(1 for v in result["replies_ms"] if v > 10.0),
@@ -180,6 +181,10 @@ def main() -> None:
                         help="the daemon's [daemon] realtime_priority with --fifo on (default 40, its default)")
     parser.add_argument("--robot-priority", type=int, default=45,
                         help="SCHED_FIFO priority of the mock controller (0 = normal scheduling)")
+    parser.add_argument("--haptic-priority", type=int, default=30,
+                        help="SCHED_FIFO priority of the mock operator's 500 Hz sender, as a haptic device's "
+                             "own servo loop runs (0 = normal, then a CPU hog can starve it past the 100 ms "
+                             "stale limit and teleop disengages: the operator's side, not the daemon)")
     parser.add_argument("--detector-in-thread", action="store_true",
                         help="detector and renderer in the daemon's perception thread (torch in the daemon)")
     parser.add_argument("--json", type=Path, default=None, help="append the result as one JSON line")

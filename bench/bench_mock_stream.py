@@ -40,6 +40,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--hogs", type=int, default=2)
+    parser.add_argument("--haptic-priority", type=int, default=30,
+                        help="SCHED_FIFO priority of the mock operator's sender (0 = normal; see bench_cycle.py)")
     parser.add_argument("--model", default="ur3", help="UR model (ur3: CB3 125 Hz, the shipped default)")
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="grasplook-bench-stream-"))
@@ -59,7 +61,8 @@ def main() -> None:
         url = endpoints["health_url"]
         udp_port = endpoints["haptic_udp"].rsplit(":", 1)[1]
         haptic = subprocess.Popen([sys.executable, "-m", "grasplook", "mock", "haptic", "--port", udp_port,
-                                   "--motion", "circle", "--rate", "500", "--loops", "0"], cwd=ROOT)
+                                   "--motion", "circle", "--rate", "500", "--loops", "0",
+                                   "--realtime-priority", str(args.haptic_priority)], cwd=ROOT)
         wait_for(lambda: health(url)["teleop"]["engaged"], 30, "engaged teleop")
         hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
         before = health(url)
@@ -89,7 +92,7 @@ def main() -> None:
                                   if lo <= t <= hi and m.get("event") == "disengage")
     frames = after["perception"]["frames"] - before["perception"]["frames"]
     print(json.dumps({
-        "seconds": args.seconds, "hogs": args.hogs, "model": args.model, "states": len(pairs),
+        "seconds": args.seconds, "hogs": args.hogs, "haptic_priority": args.haptic_priority, "model": args.model, "states": len(pairs),
         "max_gap_arrival_ms": round(max(gaps_arrival) * 1e3, 2) if gaps_arrival else None,
         "gaps_over_20ms": sum(1 for g in gaps_arrival if g > 0.020),
         "max_gap_controller_ms": round(max(gaps_stamp) * 1e3, 2) if gaps_stamp else None,

@@ -95,7 +95,9 @@ class Application:
         self.exit_status = 0
         self.scheduling: realtime.Scheduling | None = None  # set by serve() once running
         self.gc_pauses = realtime.GcPauses()
-        realtime.set_child_class(settings.daemon.child_class)  # before any child is spawned
+        # Before any child is spawned; shutdown() puts the process's previous class back.
+        self._previous_child_class = realtime.set_child_class(settings.daemon.child_class)
+        self._child_class_restored = False
 
     # --- building ----------------------------------------------------------------------
     async def _start_mocks(self) -> dict:
@@ -314,6 +316,9 @@ class Application:
                 await self._close_everything()
         except TimeoutError:
             log.error("shutdown: closing took longer than %.0f s; exiting with what is left open", CLOSE_BOUND_S)
+        if not self._child_class_restored:
+            self._child_class_restored = True
+            realtime.restore_child_class(self._previous_child_class)
         log.info("stopped")
 
     async def _close_everything(self) -> None:

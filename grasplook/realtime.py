@@ -42,11 +42,23 @@ CHILD_CLASS_ENV = "GRASPLOOK_DAEMON__CHILD_CLASS"
 CHILD_CLASSES = ("idle", "normal")
 
 
-def set_child_class(child_class: str) -> None:
-    """The class for child processes started from now on (see CHILD_CLASS_ENV)."""
+def set_child_class(child_class: str) -> str | None:
+    """The class for child processes started from now on (see CHILD_CLASS_ENV). Returns what
+    was set before (None: nothing), for :func:`restore_child_class`."""
     if child_class not in CHILD_CLASSES:
         raise ValueError(f"child class {child_class!r} is not one of {CHILD_CLASSES}")
+    previous = os.environ.get(CHILD_CLASS_ENV)
     os.environ[CHILD_CLASS_ENV] = child_class
+    return previous
+
+
+def restore_child_class(previous: str | None) -> None:
+    """Undo :func:`set_child_class`: a daemon run inside a longer-lived process (a test, a
+    tool) must not leave its class to the children that process starts later."""
+    if previous is None:
+        os.environ.pop(CHILD_CLASS_ENV, None)
+    else:
+        os.environ[CHILD_CLASS_ENV] = previous
 
 
 @dataclass(frozen=True)

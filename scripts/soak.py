@@ -238,7 +238,8 @@ async def soak(args) -> dict:
                    "reader_drops": sum(s.dropped for s in stats),
                    "server_dropped_frames": metric(text, "grasplook_twin_dropped_frames"),
                    "twin_missed_ticks": metric(text, "grasplook_twin_missed_ticks"),
-                   "twin_clients": h["twin_clients"]}
+                   "twin_clients": h["twin_clients"],
+                   "perception_frames": (h.get("perception") or {}).get("frames")}
             rows.append(row)
             print("soak: " + "  ".join(f"{k}={v}" for k, v in row.items()), flush=True)
             next_sample += args.sample_s
@@ -271,6 +272,7 @@ async def soak(args) -> dict:
         if (tmp / "sessions").exists() else 0
     result = {
         "minutes": round((rows[-1]["t_s"]) / 60.0, 2), "perception": perception,
+        "perception_at_end": h.get("perception"),
         "rss_mib": {"start": round(rss0, 1), "end": rows[-1]["rss_mib"], "max": max(r["rss_mib"] for r in rows),
                     "steady_growth_mib": round(growth, 1), "steady_growth_mib_per_min": round(growth / span_min, 2)},
         "control": {"rtde_period_ms": period_s * 1000, "rtde_samples": len(samples), "missed_cycles": missed,
@@ -315,6 +317,8 @@ async def soak(args) -> dict:
         problems.append("a reading client was disconnected")
     if sum(h["haptic"]["dropped"].values()) > 0.001 * haptic.sent:
         problems.append(f"haptic drops {h['haptic']['dropped']}")
+    if perception.get("enabled") and not (h.get("perception") or {}).get("frames"):
+        problems.append("perception is configured but processed no frames (the detector never ran)")
     if result["daemon"]["log_errors"]:
         problems.append(f"{result['daemon']['log_errors']} error lines in the daemon log")
     result["verdict"] = "PASS" if not problems else "FAIL: " + "; ".join(problems)

@@ -168,6 +168,9 @@ def _add_haptic(devices) -> None:
     p.add_argument("--delay", type=float, default=0.0, help="seconds to wait before starting")
     p.add_argument("--forces-csv", default=None, metavar="FILE",
                    help="record the server's force replies here (one CSV row per reply)")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                   help="send from a SCHED_FIFO priority N (1-99) event loop when permitted, as a haptic "
+                        "device's own servo loop runs on a lab PC (default 0: normal scheduling)")
     p.set_defaults(func=_run_haptic)
 
 
@@ -184,6 +187,8 @@ def _run_haptic(args: argparse.Namespace) -> int:
         raise UsageError("--rate: must be between 1 and 2000 packets per second")
     if args.loops < 0:
         raise UsageError("--loops: must be 0 (forever) or a positive count")
+    if not 0 <= args.realtime_priority <= 99:
+        raise UsageError(f"--realtime-priority: {args.realtime_priority} is not in 0-99")
     try:
         motion = get_motion(args.motion)
     except ValueError as exc:
@@ -201,6 +206,10 @@ def _run_haptic(args: argparse.Namespace) -> int:
             raise UsageError(f"--forces-csv: {exc}") from None
 
     async def send() -> int:
+        if args.realtime_priority:
+            from grasplook.realtime import raise_priority
+
+            raise_priority(args.realtime_priority)
         await asyncio.sleep(args.delay)
         return await play(motion, args.host, port, transport="tcp" if args.tcp else "udp", rate_hz=args.rate,
                           loops=None if args.loops == 0 else args.loops, on_reply=force_log)

@@ -3,6 +3,7 @@ stop a service with status 0, a taken port is one line and status 1, the module 
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import socket
@@ -74,3 +75,37 @@ def test_haptic_player_stops_on_sigterm():
         finally:
             if proc.poll() is None:
                 proc.kill()
+
+
+def _fifo_permitted() -> bool:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except (OSError, AttributeError):
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
+
+
+def _policy(pid: int) -> int:
+    """Field 41 of /proc/PID/stat: the main thread's scheduling policy (1 = SCHED_FIFO)."""
+    stat = open(f"/proc/{pid}/stat").read()
+    return int(stat[stat.rfind(")") + 2:].split()[38])
+
+
+def test_haptic_player_sends_from_a_realtime_loop_when_asked():
+    if not _fifo_permitted():
+        pytest.skip("SCHED_FIFO is not permitted here (no rtprio limit)")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as receiver:
+        receiver.bind((HOST, 0))
+        receiver.settimeout(10.0)
+        proc = start("haptic", "--port", str(receiver.getsockname()[1]), "--loops", "0", "--rate", "100",
+                     "--realtime-priority", "7")
+        try:
+            assert len(receiver.recv(256)) > 0
+            assert _policy(proc.pid) & 0xff == os.SCHED_FIFO
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.communicate(timeout=10)
+    refused = subprocess.run([sys.executable, "-m", "grasplook", "mock", "haptic", "--realtime-priority", "100"],
+                             capture_output=True, text=True, timeout=30)
+    assert refused.returncode == 2 and "--realtime-priority: 100 is not in 0-99" in refused.stderr
