@@ -2,6 +2,7 @@
 
 import asyncio
 import logging
+import os
 import socket
 
 from grasplook.app import Application
@@ -34,3 +35,20 @@ async def test_unreachable_robot_and_gripper_logged_once_per_state_change(caplog
     assert len(warnings) == len(by_device) <= 2, [r.getMessage() for r in warnings]
     state = app.views.state()
     assert state["robot"]["connected"] is False and state["robot"]["gripper_connected"] is False
+
+
+async def test_the_child_class_is_the_daemons_while_it_runs_and_put_back_after(tmp_path, monkeypatch):
+    from grasplook.realtime import CHILD_CLASS_ENV
+
+    monkeypatch.setenv(CHILD_CLASS_ENV, "normal")  # the process's own (here: the suite's)
+    env = {**EPHEMERAL, "GRASPLOOK_RECORDING__DIRECTORY": str(tmp_path), "GRASPLOOK_DAEMON__CHILD_CLASS": "idle",
+           "GRASPLOOK_ROBOT__RTDE_PORT": str(closed_port()), "GRASPLOOK_GRIPPER__ENABLED": "false"}
+    app = Application(load_settings(None, environ=env), mock=False)
+    assert app.settings.daemon.child_class == "idle"
+    await app.start()
+    try:
+        assert os.environ[CHILD_CLASS_ENV] == "idle"  # what its perception children start in
+    finally:
+        await app.shutdown()
+        await app.shutdown()  # idempotent
+    assert os.environ[CHILD_CLASS_ENV] == "normal"
