@@ -156,6 +156,7 @@ def run(args: argparse.Namespace) -> dict:
     realtime = after_health.get("realtime") or {}
     return {
         "seconds": args.seconds, "perception": args.perception + (" (in thread)" if args.detector_in_thread else ""),
+        "children": os.environ.get("GRASPLOOK_DAEMON__CHILD_CLASS", "idle"),
         "hogs": args.hogs, "fifo": args.fifo, "haptic_priority": args.haptic_priority, "cycles": result["cycles"], "missed": result["missed"],
         "unanswered": result["unanswered"], "heartbeat_gaps": result["heartbeat_gaps"],
         "reply_ms": percentiles(result["replies_ms"]),

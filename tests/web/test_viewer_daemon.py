@@ -17,6 +17,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -171,5 +172,10 @@ def test_real_daemon_streams_the_mock_camera(browser, screenshot, daemon):
     _open_viewer(browser, daemon)
     browser.find_element("id", "camera-enabled").click()
     wait_for(browser, "document.getElementById('reply').textContent === 'ok: camera'")
-    wait_for(browser, "document.getElementById('camera').naturalWidth > 0", 10)
+    try:  # the stream's first frame: the mock camera may still be starting (render child, 2 cores, CPU hogs)
+        wait_for(browser, "document.getElementById('camera').naturalWidth > 0", 30)
+    except AssertionError as exc:
+        health = json.loads(urllib.request.urlopen(daemon["health_url"], timeout=5).read())
+        raise AssertionError(f"{exc}\nvideo: {health.get('video')}\nperception: {health.get('perception')}\n"
+                             f"daemon log:\n{daemon_log(daemon)}") from None
     screenshot("daemon-camera")
