@@ -38,7 +38,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench._wire import WireMeter, now_ns  # noqa: E402
 from grasplook.config import load_settings  # noqa: E402
+from grasplook.io.ur.servo_program import RegisterMap  # noqa: E402
 
 SHIPPED_WEIGHTS = ROOT / "grasplook" / "data" / "models" / "cpu_mobilenet.pt"
 HOG = "while True: pass"
@@ -91,6 +93,9 @@ def health(url: str) -> dict:
 
 def run(args: argparse.Namespace) -> dict:
     ports = {name: free_port() for name in ("rtde", "secondary", "dashboard")}
+    wire = None if WireMeter.available() else WireMeter(ports["rtde"])
+    if wire is not None:
+        wire.start()
     q = ",".join(str(v) for v in load_settings(None, environ={}).mock.robot_start_q_rad)
     robot = subprocess.Popen(
         [sys.executable, str(ROOT / "bench" / "_cycle_robot.py"), "--rtde-port", str(ports["rtde"]),
@@ -131,11 +136,13 @@ def run(args: argparse.Namespace) -> dict:
         time.sleep(args.warmup)
         before_health = health(endpoints["health_url"])
         stat0, load0 = cpu_times(), load_average()
+        window_start = now_ns()
         robot.stdin.write("start\n")
         robot.stdin.flush()
         time.sleep(args.seconds)
         robot.stdin.write("stop\n")
         robot.stdin.flush()
+        window = (window_start, now_ns())
         stat1, load1 = cpu_times(), load_average()
         result = json.loads(robot.stdout.readline())
         after_health = health(endpoints["health_url"])
@@ -152,12 +159,23 @@ def run(args: argparse.Namespace) -> dict:
         robot.wait(10)
         for process in hogs + ([haptic] if haptic else []):
             process.wait(5)
+        if wire is not None:
+            wire.stop()
+    loop_seen = {"missed": result["missed"], "reply_ms": percentiles(result["replies_ms"]),
+                 "over_10ms": sum(1 for v in result["replies_ms"] if v > 10.0),
+                 "controller_send_interval_ms": percentiles(result["send_interval_ms"])}
+    measured = "the mock controller's event loop (no packet socket: " + str(WireMeter.available()) + ")"
+    if wire is not None:
+        result = {**result, **wire.result(RegisterMap(0).heartbeat, window)}
+        measured = "the loopback wire (kernel timestamps)"
     frames = after_health["perception"]["frames"] - before_health["perception"]["frames"]
     realtime = after_health.get("realtime") or {}
     return {
         "seconds": args.seconds, "perception": args.perception + (" (in thread)" if args.detector_in_thread else ""),
         "children": os.environ.get("GRASPLOOK_DAEMON__CHILD_CLASS", "idle"),
-        "hogs": args.hogs, "fifo": args.fifo, "haptic_priority": args.haptic_priority, "cycles": result["cycles"], "missed": result["missed"],
+        "hogs": args.hogs, "fifo": args.fifo, "haptic_priority": args.haptic_priority, "measured_at": measured,
+        "cycles": result["cycles"], "missed": result["missed"],
+        "missed_within_a_period": result.get("missed_within_a_period"),
         "unanswered": result["unanswered"], "heartbeat_gaps": result["heartbeat_gaps"],
         "reply_ms": percentiles(result["replies_ms"]),
         "over_10ms": sum(1 for v in result["replies_ms"] if v > 10.0),
@@ -168,6 +186,7 @@ def run(args: argparse.Namespace) -> dict:
         "scheduling": (realtime.get("scheduling") or {}), "gc": realtime.get("gc"),
         "steal_percent": round(steal_percent(stat0, stat1), 2), "load_average": f"{load0} -> {load1}",
         "watchdog_rearms": after_health.get("robot", {}).get("rearms"),
+        "as_the_mock_loop_saw_it": loop_seen,
     }
 
 
@@ -193,7 +212,9 @@ def main() -> None:
     result = run(args)
     r = result["reply_ms"]
     print(f"perception {result['perception']}, {result['hogs']} hogs, daemon SCHED_FIFO {result['fifo']} "
-          f"({result['scheduling'].get('policy')}): missed {result['missed']} of {result['cycles']} "
+          f"({result['scheduling'].get('policy')}), at {result['measured_at']}: "
+          f"missed {result['missed']} of {result['cycles']} "
+          f"({result['missed_within_a_period']} of them answered within a period of a late package) "
           f"(unanswered {result['unanswered']}); reply p50 {r.get('p50')} p99 {r.get('p99')} "
           f"p99.9 {r.get('p99.9')} max {r.get('max')} ms; >10 ms {result['over_10ms']}; "
           f"target age at cycle start {result['target_age_ms']}; "
@@ -201,7 +222,8 @@ def main() -> None:
           f"perception {result['perception_fps']} fps; GC max pause loop/other threads "
           f"{(result['gc'] or {}).get('max_pause_loop_thread_ms')}/"
           f"{(result['gc'] or {}).get('max_pause_other_threads_ms')} ms; steal {result['steal_percent']} %; "
-          f"load {result['load_average']}")
+          f"load {result['load_average']}; as the mock's loop saw it: missed "
+          f"{result['as_the_mock_loop_saw_it']['missed']}, reply {result['as_the_mock_loop_saw_it']['reply_ms']}")
     if args.json is not None:
         with args.json.open("a") as f:
             f.write(json.dumps(result) + "\n")

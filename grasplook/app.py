@@ -365,10 +365,10 @@ async def serve(settings: Settings, *, mock: bool, ready_file: Path | None = Non
         await app.shutdown()  # close what started before the failure (mocks, sockets)
         raise error
     endpoints = starting.result()
-    app.gc_pauses.install()
     p = app.settings.perception  # an in-thread detector must not run at a helper's real-time priority
     app.scheduling = realtime.serving(settings.daemon, heavy_threads=app.perception.enabled and
                                       p.detector == "maskrcnn" and not p.detector_process)
+    app.gc_pauses.install()  # pauses while serving: not start-up's one full collection (settle_heap)
     print(endpoints.banner(__version__, mock=mock, cameras=app.video.ids), flush=True)
     if ready_file is not None:
         endpoints.write_ready_file(ready_file)
