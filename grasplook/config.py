@@ -198,6 +198,7 @@ class DaemonSettings(_Section):
     gil_switch_interval_ms: float = Field(0.5, gt=0.0, le=100.0)
     gc_young_interval_ms: float = Field(10.0, ge=0.0, le=1000.0)
     gc_full_interval_s: float = Field(600.0, ge=0.0)
+    cpu_wakeup_latency_us: int = Field(0, ge=-1, le=100_000)
 
 
 class Settings(_Section):

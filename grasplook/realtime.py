@@ -22,7 +22,9 @@ import os
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
+
+from grasplook.cpu_wakeup import WakeupLatency
 
 log = logging.getLogger(__name__)
 
@@ -71,14 +73,19 @@ class Scheduling:
     other_cpus: tuple[int, ...] | None  # where threads started later run (None: not restricted)
     reason: str | None = None   # why it is not what was asked
     previous: tuple | None = field(default=None, repr=False, compare=False)  # for restore()
+    wakeup: WakeupLatency | None = field(default=None, repr=False, compare=False)  # held while serving
 
     def as_dict(self) -> dict:
-        return {k: v for k, v in asdict(self).items() if k != "previous"}
+        out = {k: v for k, v in asdict(self).items() if k not in ("previous", "wakeup")}
+        out["cpu_wakeup_latency"] = None if self.wakeup is None else self.wakeup.as_dict()
+        return out
 
 
 def restore(scheduling: Scheduling) -> None:
     """Undo :func:`raise_priority` for the calling thread (a daemon run inside a longer-lived
-    process, e.g. a test, must not leave it real-time)."""
+    process, e.g. a test, must not leave it real-time), and drop the wake-up latency request."""
+    if scheduling.wakeup is not None:
+        scheduling.wakeup.release()
     if scheduling.previous is None:
         return
     policy, param, cpus = scheduling.previous
@@ -304,13 +311,15 @@ class GcPauses:
 def serving(daemon, heavy_threads: bool = False) -> Scheduling:
     """What the daemon does once it serves, from ``[daemon]`` (*daemon*: DaemonSettings):
     everything built at start-up frozen out of the collector's generations, the GIL switch
-    interval, and :func:`raise_priority`. *heavy_threads*: some helper thread does bulk CPU
+    interval, :func:`raise_priority`, and the CPU wake-up latency request (:func:`restore`
+    undoes the last two). *heavy_threads*: some helper thread does bulk CPU
     work (an in-thread detector), so helpers get only the niceness, never SCHED_FIFO."""
     settle_heap()
     sys.setswitchinterval(daemon.gil_switch_interval_ms * 1e-3)
-    return raise_priority(daemon.realtime_priority, None if daemon.cpu < 0 else daemon.cpu,
-                          daemon.helper_nice if daemon.realtime_priority else None,
-                          0 if heavy_threads else daemon.helper_priority)
+    scheduling = raise_priority(daemon.realtime_priority, None if daemon.cpu < 0 else daemon.cpu,
+                                daemon.helper_nice if daemon.realtime_priority else None,
+                                0 if heavy_threads else daemon.helper_priority)
+    return replace(scheduling, wakeup=WakeupLatency(daemon.cpu_wakeup_latency_us).hold())
 
 
 class LoopCollector:
