@@ -1,6 +1,10 @@
 """One camera's worker thread: open the source, read, encode, hand frames on; retry on failure.
 
-Per camera, in its own thread at a lower priority (nice +10 for that thread alone)::
+Per camera, in its own thread, in the daemon's helper class (SCHED_FIFO 1 while the loop is
+real-time, grasplook/realtime.py): the thread shares the GIL with the control loop, and at
+nice +10 beside CPU hogs it was preempted while holding it — 23 of 30 000 controller cycles
+answered more than 10 ms late, up to 23 ms, with the camera streaming (none with video off;
+docs/benchmarks.md, "Control cycle under load")::
 
     open source ──► read (want?) ──► JPEG (passed through, or encoded here) ──► publish(index, frame)
         ▲                                                                   └─► record(...) at record_rate_hz
@@ -38,20 +42,27 @@ Publish = Callable[[int, bytes], None]
 Record = Callable[[str, float, dict], None]
 
 
-def lower_thread_priority() -> None:
-    """Nice +10 for the calling thread alone (Linux: niceness is per thread), never the daemon's
-    control path; off the control CPU when the daemon pinned one. Below the control loop, but
-    not SCHED_IDLE like perception's children: the operator watches these streams, and an idle
-    class would freeze them whenever anything else is busy."""
-    from grasplook.realtime import HELPER_CPUS_ENV, leave_realtime
+def off_the_control_cpu() -> None:
+    """Move the calling thread off the control CPU when the daemon pinned one."""
+    from grasplook.realtime import HELPER_CPUS_ENV
 
-    leave_realtime()  # bulk encoding: never the daemon's real-time helper class
     helper_cpus = os.environ.get(HELPER_CPUS_ENV)
     if helper_cpus and hasattr(os, "sched_setaffinity"):
         try:
             os.sched_setaffinity(0, {int(c) for c in helper_cpus.split(",")})
         except (OSError, ValueError):
             pass
+
+
+def lower_thread_priority() -> None:
+    """Nice +10 and never real-time, for a process that only renders or encodes (the mock
+    video views' children: a GIL of their own, so nothing waits on them); off the control
+    CPU when the daemon pinned one. Not SCHED_IDLE like perception's children: the operator
+    watches these streams, and an idle class would freeze them whenever anything is busy."""
+    from grasplook.realtime import leave_realtime
+
+    leave_realtime()
+    off_the_control_cpu()
     try:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), THREAD_NICENESS)
     except (AttributeError, OSError):  # not on this platform, or not permitted: carry on
@@ -128,7 +139,7 @@ class CameraWorker:
 
     # --- the thread --------------------------------------------------------------------
     def _run(self) -> None:
-        lower_thread_priority()
+        off_the_control_cpu()  # and the helpers' class: raise_priority gives it to every thread
         backoff_s = self.backoff_initial_s
         last_logged: str | None = None
         while not self._stop.is_set():

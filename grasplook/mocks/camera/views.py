@@ -10,8 +10,8 @@ ray-cast (grasplook/mocks/camera/scene.py) in a child process, JPEG-encoded ther
 The scene is static, so it is ray-cast again only when the camera moved (the tool view while
 the arm moves); the arm and the time are drawn on every frame. Each frame carries its capture
 time as text in the corner, as many webcams do. The child is spawned on the first wanted
-frame (an unwatched mock view costs nothing) at the video threads' priority (nice +10); the
-worker thread only waits on the pipe.
+frame (an unwatched mock view costs nothing) at nice +10, never real-time (it renders and
+encodes with a GIL of its own); the worker thread only waits on the pipe.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def joint_origins_base_m(model, q_rad: Sequence[float]) -> np.ndarray:
 
 
 def _serve(conn, view: str, width: int, height: int, quality: int, label: str) -> None:
-    lower_thread_priority()  # the video threads' priority (nice +10), not perception's SCHED_IDLE
+    lower_thread_priority()  # nice +10, not perception's SCHED_IDLE: the operator watches it
     import cv2
 
     from grasplook.mocks.camera.scene import HOME_CAM2BASE, SceneRenderer, build_scene
