@@ -46,9 +46,7 @@ def _add_robot(devices) -> None:
                    help="joint angles to start at, rad, comma-separated (default: the arm's home pose)")
     p.add_argument("--unlock-delay", type=float, default=5.0,
                    help="seconds before a protective stop can be unlocked (default 5)")
-    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
-                   help="run the event loop and the cycle clock under SCHED_FIFO priority N (1-99) when "
-                        "permitted, as a real controller's are; default 0 (normal scheduling)")
+    _add_realtime_priority(p, "run the event loop and the cycle clock", "as a real controller's are")
     p.set_defaults(func=_run_robot)
 
 
@@ -70,8 +68,7 @@ def _run_robot(args: argparse.Namespace) -> int:
         if len(q) != 6:
             raise UsageError(f"--q: needs six joint angles, got {len(q)}")
         start["q_rad"] = q
-    if not 0 <= args.realtime_priority <= 99:
-        raise UsageError(f"--realtime-priority: {args.realtime_priority} is not in 0-99")
+    _check_realtime_priority(args)
 
     def port(value: int | None, default: int) -> int:
         return default if value is None else value
@@ -152,6 +149,19 @@ def _run_gripper(args: argparse.Namespace) -> int:
     return run_service(main)
 
 
+def _add_realtime_priority(p, what: str, why: str) -> None:
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                   help=f"{what} under SCHED_FIFO priority N (1-99) when permitted, {why}; "
+                        "default 0 (normal scheduling)")
+
+
+def _check_realtime_priority(args: argparse.Namespace) -> None:
+    from grasplook.errors import UsageError
+
+    if not 0 <= args.realtime_priority <= 99:
+        raise UsageError(f"--realtime-priority: {args.realtime_priority} is not in 0-99")
+
+
 # --- haptic ------------------------------------------------------------------------------
 def _add_haptic(devices) -> None:
     p = devices.add_parser(
@@ -168,9 +178,7 @@ def _add_haptic(devices) -> None:
     p.add_argument("--delay", type=float, default=0.0, help="seconds to wait before starting")
     p.add_argument("--forces-csv", default=None, metavar="FILE",
                    help="record the server's force replies here (one CSV row per reply)")
-    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
-                   help="send from a SCHED_FIFO priority N (1-99) event loop when permitted, as a haptic "
-                        "device's own servo loop runs on a lab PC (default 0: normal scheduling)")
+    _add_realtime_priority(p, "send from the event loop", "as a haptic device's own servo loop runs on a lab PC")
     p.set_defaults(func=_run_haptic)
 
 
@@ -187,8 +195,7 @@ def _run_haptic(args: argparse.Namespace) -> int:
         raise UsageError("--rate: must be between 1 and 2000 packets per second")
     if args.loops < 0:
         raise UsageError("--loops: must be 0 (forever) or a positive count")
-    if not 0 <= args.realtime_priority <= 99:
-        raise UsageError(f"--realtime-priority: {args.realtime_priority} is not in 0-99")
+    _check_realtime_priority(args)
     try:
         motion = get_motion(args.motion)
     except ValueError as exc:
