@@ -217,16 +217,22 @@ def _install_thread_hook(cpus: tuple[int, ...] | None, nice: int | None, priorit
     threading.setprofile(hook)
 
 
-def lowest_priority() -> str:
-    """Put the calling process (a perception child) in the lowest class: SCHED_IDLE where
-    there is one, else nice 19 (``[daemon] child_class = "normal"``: unchanged); off the control
-    CPU when the parent pinned one. Returns the class."""
+def off_the_control_cpu() -> None:
+    """Move the calling thread (or a child's main thread) off the control CPU when the daemon
+    pinned one (HELPER_CPUS_ENV)."""
     helper_cpus = os.environ.get(HELPER_CPUS_ENV)
     if helper_cpus and hasattr(os, "sched_setaffinity"):
         try:
             os.sched_setaffinity(0, {int(c) for c in helper_cpus.split(",")})
         except (OSError, ValueError):
             pass
+
+
+def lowest_priority() -> str:
+    """Put the calling process (a perception child) in the lowest class: SCHED_IDLE where
+    there is one, else nice 19 (``[daemon] child_class = "normal"``: unchanged); off the control
+    CPU when the parent pinned one. Returns the class."""
+    off_the_control_cpu()
     if os.environ.get(CHILD_CLASS_ENV, "idle") == "normal":
         return "normal"
     if hasattr(os, "SCHED_IDLE"):

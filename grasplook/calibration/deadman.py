@@ -61,7 +61,20 @@ class ButtonLatch:
         return self._armed
 
 
-class HapticDeadMan:
+class _LatchedDeadMan:
+    """What both dead-man sources answer from their latch."""
+
+    latch: ButtonLatch
+
+    def held(self, now_s: float | None = None) -> bool:
+        return self.latch.held(time.monotonic() if now_s is None else now_s)
+
+    def release(self) -> None:
+        """A new press (after a release or a gap) is needed."""
+        self.latch.release()
+
+
+class HapticDeadMan(_LatchedDeadMan):
     """The haptic device's engage button over the haptic UDP/TCP endpoints."""
 
     def __init__(self, haptic_settings, timeout_s: float) -> None:
@@ -80,18 +93,12 @@ class HapticDeadMan:
     async def close(self) -> None:
         await self.input.close()
 
-    def held(self, now_s: float | None = None) -> bool:
-        return self.latch.held(time.monotonic() if now_s is None else now_s)
-
-    def release(self) -> None:
-        self.latch.release()
-
     @property
     def where(self) -> str:
         return f"haptic udp {self.input.udp_port} / tcp {self.input.tcp_port}"
 
 
-class TwinDeadMan:
+class TwinDeadMan(_LatchedDeadMan):
     """``deadman`` commands on a twin websocket of the calibration's own."""
 
     def __init__(self, twin_settings, security_settings, timeout_s: float, hello: Callable[[bool], dict]) -> None:
@@ -122,13 +129,6 @@ class TwinDeadMan:
 
     async def close(self) -> None:
         await self.server.close()
-
-    def held(self, now_s: float | None = None) -> bool:
-        return self.latch.held(time.monotonic() if now_s is None else now_s)
-
-    def release(self) -> None:
-        """A new press (a `deadman` after a gap) is needed."""
-        self.latch.release()
 
     @property
     def where(self) -> str:

@@ -55,7 +55,7 @@ def _run_robot(args: argparse.Namespace) -> int:
     from grasplook.io.ur import ports
     from grasplook.kinematics import MODELS
     from grasplook.mocks.ur.controller import MockRobot
-    from grasplook.runner import ports_line, run_service
+    from grasplook.runner import run_service
 
     if args.model.strip().lower() not in MODELS:
         raise UsageError(f"--model: unknown UR model {args.model!r}; known: {', '.join(MODELS)}")
@@ -86,15 +86,25 @@ def _run_robot(args: argparse.Namespace) -> int:
             realtime_port=port(args.realtime_port, ports.REALTIME_PORT), control_port=args.control_port,
             powered=not args.power_off, protective_stop_unlock_delay_s=args.unlock_delay,
             clock_priority=args.realtime_priority, **start)
-        await _listen(mock.start(), "mock robot", args.host)
-        print(ports_line(f"mock robot {mock.model.name}", args.host, vars(mock.ports)), flush=True)
-        try:
-            await stop.wait()
-        finally:
-            await mock.stop()
-        return 0
+        return await _serve_until_stopped(mock, stop, "mock robot", args.host,
+                                          lambda: (f"mock robot {mock.model.name}", vars(mock.ports)))
 
     return run_service(main)
+
+
+async def _serve_until_stopped(mock, stop, what: str, host: str, ports) -> int:
+    """Start *mock*, print its ports line (``ports()`` -> (name, {port name: port}), read once
+    listening: ports may be ephemeral), serve until *stop* is set, then stop the mock."""
+    from grasplook.runner import ports_line
+
+    await _listen(mock.start(), what, host)
+    name, listening = ports()
+    print(ports_line(name, host, listening), flush=True)
+    try:
+        await stop.wait()
+    finally:
+        await mock.stop()
+    return 0
 
 
 async def _listen(starting, what: str, host: str) -> None:
@@ -133,18 +143,13 @@ def _width(text: str) -> float:
 def _run_gripper(args: argparse.Namespace) -> int:
     from grasplook.io.robotiq.protocol import URCAP_PORT
     from grasplook.mocks.robotiq.gripper import MockGripper
-    from grasplook.runner import ports_line, run_service
+    from grasplook.runner import run_service
 
     async def main(stop) -> int:
         mock = MockGripper(args.host, URCAP_PORT if args.port is None else args.port,
                            object_width_mm=args.object_width_mm, activation_s=args.activation_s)
-        await _listen(mock.start(), "mock gripper", args.host)
-        print(ports_line("mock gripper", args.host, {"urcap": mock.port}), flush=True)
-        try:
-            await stop.wait()
-        finally:
-            await mock.stop()
-        return 0
+        return await _serve_until_stopped(mock, stop, "mock gripper", args.host,
+                                          lambda: ("mock gripper", {"urcap": mock.port}))
 
     return run_service(main)
 

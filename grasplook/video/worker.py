@@ -42,24 +42,12 @@ Publish = Callable[[int, bytes], None]
 Record = Callable[[str, float, dict], None]
 
 
-def off_the_control_cpu() -> None:
-    """Move the calling thread off the control CPU when the daemon pinned one."""
-    from grasplook.realtime import HELPER_CPUS_ENV
-
-    helper_cpus = os.environ.get(HELPER_CPUS_ENV)
-    if helper_cpus and hasattr(os, "sched_setaffinity"):
-        try:
-            os.sched_setaffinity(0, {int(c) for c in helper_cpus.split(",")})
-        except (OSError, ValueError):
-            pass
-
-
 def lower_thread_priority() -> None:
     """Nice +10 and never real-time, for a process that only renders or encodes (the mock
     video views' children: a GIL of their own, so nothing waits on them); off the control
     CPU when the daemon pinned one. Not SCHED_IDLE like perception's children: the operator
     watches these streams, and an idle class would freeze them whenever anything is busy."""
-    from grasplook.realtime import leave_realtime
+    from grasplook.realtime import leave_realtime, off_the_control_cpu
 
     leave_realtime()
     off_the_control_cpu()
@@ -139,6 +127,8 @@ class CameraWorker:
 
     # --- the thread --------------------------------------------------------------------
     def _run(self) -> None:
+        from grasplook.realtime import off_the_control_cpu
+
         off_the_control_cpu()  # and the helpers' class: raise_priority gives it to every thread
         backoff_s = self.backoff_initial_s
         last_logged: str | None = None
