@@ -221,7 +221,7 @@ def bench_inference(args) -> None:
 
 
 async def _latency(settings, seconds: float, weights: str | None = None):
-    from grasplook.sources import make_frame_source
+    from grasplook.daemon.sources import make_frame_source
     from grasplook.vision.runtime.service import PerceptionService
 
     history = JointHistory(MODEL)

@@ -28,8 +28,8 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from grasplook.app import Application  # noqa: E402
 from grasplook.config import load_settings  # noqa: E402
+from grasplook.daemon.app import Application  # noqa: E402
 
 
 def robot_lateness(offsets_s: list[float], period_s: float) -> str:

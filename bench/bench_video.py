@@ -27,8 +27,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from bench.bench_teleop import percentiles  # noqa: E402
-from grasplook.app import Application  # noqa: E402
 from grasplook.config import load_settings  # noqa: E402
+from grasplook.daemon.app import Application  # noqa: E402
 
 WIDTH, HEIGHT, FPS = 1280, 720, 15.0
 

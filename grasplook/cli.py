@@ -19,8 +19,8 @@ from grasplook.errors import ConfigError, GraspLookError, UsageError
 
 # Order is the order in `grasplook --help`.
 COMMAND_MODULES = (
-    "grasplook.daemon_cli",        # serve
-    "grasplook.service",           # service unit
+    "grasplook.daemon.cli",        # serve
+    "grasplook.daemon.service",    # service unit
     "grasplook.mocks.cli",          # mock robot|gripper|haptic|camera
     "grasplook.vision.training.cli",        # dataset, train, evaluate, export
     "grasplook.trials.cli",        # analyze, replay

@@ -5,8 +5,8 @@ import logging
 import os
 import socket
 
-from grasplook.app import Application
 from grasplook.config import load_settings
+from grasplook.daemon.app import Application
 from tests.e2e.daemon import EPHEMERAL
 
 

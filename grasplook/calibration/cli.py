@@ -116,7 +116,7 @@ async def run_hand_eye(settings, *, mock: bool, poses_file=None, with_intrinsics
         print(text, flush=True)
 
     if not mock:
-        from grasplook.sources import make_frame_source
+        from grasplook.daemon.sources import make_frame_source
 
         deadman = make_deadman(settings)
         await deadman.start()

@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from grasplook.app import SHUTDOWN_BOUND_S
+from grasplook.daemon.app import SHUTDOWN_BOUND_S
 from tests.e2e.daemon import HapticSender, spawn_daemon, start_daemon, wait_for_log
 from tests.e2e.test_serve_mock import wait_ready
 

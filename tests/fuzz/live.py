@@ -29,8 +29,8 @@ import time
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from grasplook.app import Application
 from grasplook.config import Settings, load_settings
+from grasplook.daemon.app import Application
 from grasplook.haptic.packet import BUTTON_ENGAGE, PacketError, decode
 
 EPHEMERAL = {

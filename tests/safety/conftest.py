@@ -8,8 +8,8 @@ import time
 import pytest
 from websockets.asyncio.client import connect
 
-from grasplook.app import Application
 from grasplook.config import load_settings
+from grasplook.daemon.app import Application
 from tests.e2e.daemon import EPHEMERAL, HapticSender
 
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from grasplook import service
-from grasplook.service import notify, render_unit
+from grasplook.daemon import service
+from grasplook.daemon.service import notify, render_unit
 
 pytestmark = pytest.mark.skipif(not hasattr(socket, "AF_UNIX"), reason="unix sockets")
 

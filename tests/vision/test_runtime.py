@@ -6,9 +6,9 @@ import time
 import numpy as np
 import pytest
 
+from grasplook.daemon.sources import make_frame_source
 from grasplook.kinematics import get_model, solve_all
 from grasplook.mocks.camera.scene import HOME_CAM2BASE
-from grasplook.sources import make_frame_source
 from grasplook.vision.frames import FrameSource, Intrinsics, RGBDFrame
 from grasplook.vision.runtime.handeye import JointHistory, cam2flange_from_pose
 from grasplook.vision.runtime.inference import Detection

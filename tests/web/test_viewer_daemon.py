@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.fixture
 def daemon(tmp_path):
-    pytest.importorskip("grasplook.app", reason="the daemon (grasplook/app.py) is not there yet")
+    pytest.importorskip("grasplook.daemon.app", reason="the daemon (grasplook/daemon/app.py) is not there yet")
     port = free_port()
     ready = tmp_path / "ready.json"
     env = dict(os.environ,

@@ -110,7 +110,7 @@ class PerceptionService:
     @classmethod
     def from_config(cls, perception, camera, *, source: FrameSource | None, pose_at: PoseAt | None,
                     clock: Callable[[], float] = time.monotonic, **kwargs) -> "PerceptionService":
-        """Service for ``[perception]`` reading *source* (grasplook.sources.make_frame_source builds
+        """Service for ``[perception]`` reading *source* (grasplook.daemon.sources.make_frame_source builds
         the one ``[camera]`` names), ``cam2flange`` from ``[camera]``."""
         from grasplook.vision.runtime.recording import RecordingSource
 

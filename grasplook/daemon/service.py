@@ -22,7 +22,7 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 NOTIFY_SOCKET_ENV = "NOTIFY_SOCKET"
-UNIT_TEMPLATE = Path(__file__).resolve().parent / "data" / "systemd" / "grasplook.service"
+UNIT_TEMPLATE = Path(__file__).resolve().parents[1] / "data" / "systemd" / "grasplook.service"
 #: The longest our SIGTERM shutdown takes: robot stop acknowledged (2 s), tasks, perception
 #: children (2 s each to exit), the recording's last flush, sockets.
 SHUTDOWN_BOUND_S = 10

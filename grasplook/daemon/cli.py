@@ -23,8 +23,8 @@ def _serve(args: argparse.Namespace) -> int:
     import asyncio
 
     from grasplook import logs
-    from grasplook.app import serve
     from grasplook.config import load_settings
+    from grasplook.daemon.app import serve
 
     settings = load_settings(args.config)
     logs.configure(settings.logging.level, settings.logging.format)

@@ -40,7 +40,7 @@ def make_frame_source(camera, pose_at: PoseAt | None, mock: bool = False,
     return RealSenseSource(camera.width, camera.height, camera.fps, camera.serial, clock=clock)
 
 
-SHIPPED_WEIGHTS = Path(__file__).resolve().parent / "data" / "models" / "cpu_mobilenet.pt"
+SHIPPED_WEIGHTS = Path(__file__).resolve().parents[1] / "data" / "models" / "cpu_mobilenet.pt"
 SHIPPED_SCORE_THRESHOLD = 0.25
 
 

@@ -1,6 +1,6 @@
 """The spine: builds every part from the settings and runs them under one supervisor.
 
-Tasks (policy in grasplook/supervisor.py):
+Tasks (policy in grasplook/daemon/supervisor.py):
 
 | task            | what                                                     | policy  |
 |-----------------|----------------------------------------------------------|---------|
@@ -37,18 +37,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from grasplook import __version__, aio, realtime, service
+from grasplook import __version__, aio, realtime
 from grasplook.config import Settings
-from grasplook.endpoints import Endpoints
+from grasplook.daemon import service
+from grasplook.daemon.endpoints import Endpoints
+from grasplook.daemon.metrics import make_registry, render
+from grasplook.daemon.supervisor import Supervisor
 from grasplook.haptic.endpoints import HapticInput
 from grasplook.haptic.force_reply import ForceReply
 from grasplook.haptic.tracker import HapticTracker
 from grasplook.io.ur.driver import RobotDriver
 from grasplook.kinematics import IKSolver, get_model, rotvec_to_rows
 from grasplook.kinematics.tcp import ToolCenterPoint
-from grasplook.metrics import make_registry, render
 from grasplook.runner import listen
-from grasplook.supervisor import Supervisor
 from grasplook.teleop.control import ControlLoop, TeleopEvent
 from grasplook.teleop.force_feedback import ForceRenderer
 from grasplook.teleop.force_link import ForceLink
@@ -65,7 +66,7 @@ if TYPE_CHECKING:
     from grasplook.io.robotiq.gripper import GripperDriver
     from grasplook.vision.runtime.service import PerceptionService
 
-log = logging.getLogger("grasplook.app")
+log = logging.getLogger("grasplook.daemon.app")
 
 # SIGTERM/SIGINT → exit: the robot gets ROBOT_STOP_TIMEOUT_S to acknowledge the stop, then
 # everything else at most CLOSE_BOUND_S. A service manager's stop timeout must exceed the sum.
@@ -102,7 +103,7 @@ class Application:
     # --- building ----------------------------------------------------------------------
     async def _start_mocks(self) -> dict:
         """Start the mock robot and gripper and point the settings at them."""
-        from grasplook.mock_devices import start_mock_devices
+        from grasplook.daemon.mock_devices import start_mock_devices
 
         self.mocks, ports, self.settings = await start_mock_devices(self.settings, self.model)
         return ports
@@ -168,7 +169,7 @@ class Application:
         self.twin.camera_ids = self.video.ids
 
     def _build_perception(self) -> None:
-        from grasplook.sources import make_frame_source, perception_and_camera
+        from grasplook.daemon.sources import make_frame_source, perception_and_camera
         from grasplook.vision.runtime.handeye import JointHistory
         from grasplook.vision.runtime.service import PerceptionService
 
@@ -188,7 +189,7 @@ class Application:
             self.perception.source = TeeSource(self.perception.source, offer)
 
     def _build_video(self) -> None:
-        from grasplook.sources import build_video
+        from grasplook.daemon.sources import build_video
 
         self.video_sources, self.video = build_video(
             self.settings, self.model, mock=self.mock, perception=lambda: self.perception,

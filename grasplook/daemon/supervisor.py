@@ -22,7 +22,7 @@ from typing import Awaitable, Callable, Literal
 
 from grasplook import aio
 
-log = logging.getLogger("grasplook.supervisor")
+log = logging.getLogger("grasplook.daemon.supervisor")
 
 Policy = Literal["restart", "fatal"]
 
