@@ -7,11 +7,12 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 ARTIFACTS ?= artifacts
 
-.PHONY: demo test test-fast lint venv system-deps bench schema model model-gpu fuzz soak clean help
+.PHONY: demo test test-stalls test-fast lint venv system-deps bench schema model model-gpu fuzz soak clean help
 
 help:
 	@echo "make demo    - serve --mock with a mock haptic operator (Ctrl-C stops)"
 	@echo "make test    - lint, then the whole test suite (installs what it needs)"
+	@echo "make test-stalls - the same under emulated host stalls (scripts/host_stalls.py: cgroup freezer, root)"
 	@echo "make lint    - ruff (pyflakes, pycodestyle, isort, bugbear) and mypy, as configured in pyproject.toml"
 	@echo "make bench   - the benchmarks in bench/, figures printed"
 	@echo "make schema  - export the twin message JSON Schema to docs/schema/"
@@ -39,7 +40,7 @@ system-deps:
 	fi
 
 demo: $(STAMP)
-	@$(PY) -m grasplook mock haptic --motion survey --loops 0 --delay 3 & \
+	@$(PY) -m grasplook mock haptic --motion survey --loops 0 --delay 3 --re-engage & \
 	  HAPTIC=$$!; trap "kill $$HAPTIC 2>/dev/null" EXIT INT TERM; \
 	  $(PY) -m grasplook serve --mock
 
@@ -50,6 +51,14 @@ lint: $(STAMP)
 test: $(STAMP) system-deps lint
 	mkdir -p $(ARTIFACTS)
 	$(PY) -m pytest -q -p no:cacheprovider --junitxml=$(ARTIFACTS)/junit.xml
+
+# The suite under emulated host stalls: the whole test process tree frozen for 100-300 ms at
+# random intervals (scripts/host_stalls.py; STALLS= passes its options, e.g. STALLS="--seed 3").
+STALLS ?=
+test-stalls: $(STAMP) system-deps lint
+	mkdir -p $(ARTIFACTS)
+	$(PY) scripts/host_stalls.py $(STALLS) --log $(ARTIFACTS)/host-stalls.jsonl -- \
+	  $(PY) -m pytest -q -p no:cacheprovider --junitxml=$(ARTIFACTS)/junit.xml
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -x -m "not slow and not browser"

@@ -42,6 +42,7 @@ from grasplook.config import Settings
 from grasplook.daemon import service
 from grasplook.daemon.endpoints import Endpoints
 from grasplook.daemon.metrics import make_registry, render
+from grasplook.daemon.stalls import StallMonitor
 from grasplook.daemon.supervisor import Supervisor
 from grasplook.haptic.endpoints import HapticInput
 from grasplook.haptic.force_reply import ForceReply
@@ -96,6 +97,7 @@ class Application:
         self.exit_status = 0
         self.scheduling: realtime.Scheduling | None = None  # set by serve() once running
         self.gc_pauses = realtime.GcPauses()
+        self.stalls = StallMonitor()
         # Before any child is spawned; shutdown() puts the process's previous class back.
         self._previous_child_class = realtime.set_child_class(settings.daemon.child_class)
         self._child_class_restored = False
@@ -115,17 +117,17 @@ class Application:
         tcp2flange[:3, 3] = s.robot.tcp2flange_m
         self.tcp2flange = tcp2flange
         self.tcp = ToolCenterPoint(model, s.robot.tcp2flange_m)
-        rate_hz = s.robot.frequency_hz or model.rtde_rate_hz
-        self.control_rate_hz = rate_hz
+        self.control_rate_hz = s.robot.frequency_hz or model.rtde_rate_hz
         self.tracker = HapticTracker(s.haptic.stale_s)
         self.tap = RecordingTap(s.recording, self.session_id, self.tcp.pose)
+        rate_hz = self.control_rate_hz
         center = s.workspace.center_m or (0.0, 0.0, model.d1)
         self.workspace = Workspace(center, s.workspace.radius_m, s.workspace.floor_z_m, s.workspace.keepout_radius_m)
         self.mapper = WorkspaceMapper(
             haptic2base_rotation=s.mapping.haptic2base_rotation, scale=s.mapping.scale, locks=s.mapping.locks,
             mode=s.mapping.mode, workspace=self.workspace, ramp_speed_m_s=s.mapping.ramp_speed_m_s,
             absolute_haptic_origin_m=s.mapping.absolute_haptic_origin_m,
-            absolute_base_origin_m=s.mapping.absolute_base_origin_m)
+            absolute_base_origin_m=s.mapping.absolute_base_origin_m, max_dt_s=2.0 / rate_hz)
         # Speed limits are applied per joint target against the time since the previous one
         # (teleop/motion.py); at most one target per controller cycle.
         self.solver = IKSolver(model, tcp2flange=tcp2flange, weights=s.robot.ik_weights, loop_rate_hz=rate_hz,
@@ -144,7 +146,8 @@ class Application:
             tracker=self.tracker, mapper=self.mapper, stepper=self.stepper, robot=self.robot, gripper=self.gripper,
             gripper_threshold=s.gripper.change_threshold, fixed_tool_rotation=fixed,
             tool_rotation_at=self.tcp.rotation_rows, tool_position_at=self.tcp.position_m,
-            on_event=self._on_event, on_target=self.tap.target, clock=time.monotonic)
+            on_event=self._on_event, on_target=self.tap.target, clock=time.monotonic,
+            stall_between=self.stalls.stall_between)
         self.force = ForceLink(ForceRenderer(s.force_feedback, self.workspace), control=self.control,
                                mapper=self.mapper, haptic2base_rotation=s.mapping.haptic2base_rotation,
                                tool_position_at=self.tcp.position_m, robot=self.robot, gripper=self.gripper)
@@ -160,7 +163,8 @@ class Application:
             perception=self.perception,
             trials=self.trials, tracker=self.tracker, tap=self.tap, supervisor=self.supervisor,
             twin_clients=lambda: len(self.twin.clients), started_s=self.started_s,
-            realtime=lambda: realtime.status(self.scheduling, self.gc_pauses), video=self.video)
+            realtime=lambda: realtime.status(self.scheduling, self.gc_pauses), video=self.video,
+            host_stalls=self.stalls.status)
         commands = CommandDispatcher(control=self.control, mapper=self.mapper, trials=self.trials,
                                      record_event=self.tap.event, unlock_protective_stop=self._unlock_protective_stop,
                                      resend_program=self.robot.resend_program)
@@ -258,6 +262,7 @@ class Application:
         self.video.attach(asyncio.get_running_loop(), broadcast=self.twin.broadcast_camera,
                           wanted=self.twin.camera_wanted)
         self.video.start()
+        self.stalls.start(s.daemon.realtime_priority)
         sup = self.supervisor
         sup.add("robot", self.robot.run, "restart")
         if self.gripper is not None:
@@ -324,6 +329,7 @@ class Application:
 
     async def _close_everything(self) -> None:
         await self.supervisor.cancel_all(timeout_s=2.0)
+        self.stalls.stop()
         for task in list(self._background):
             await aio.stop_task(task)
         video = getattr(self, "video", None)

@@ -37,6 +37,14 @@ class AppCollector:
         for code, count in sorted(app.twin.counters.items()):
             twin.add_metric([code], count)
         yield twin
+        stalls = CounterMetricFamily("grasplook_host_stalls", "Times the daemon's process was not scheduled at all "
+                                     "(a host stall: daemon/stalls.py), by kind", labels=["kind"])
+        for kind in ("vm", "guest"):
+            stalls.add_metric([kind], app.stalls.by_kind.get(kind, 0))
+        yield stalls
+        stalled = CounterMetricFamily("grasplook_host_stall_seconds", "Time the daemon spent in host stalls")
+        stalled.add_metric([], app.stalls.total_s)
+        yield stalled
         gauges: list[tuple[str, str, Callable[[], float]]] = [
             ("grasplook_twin_clients", "Connected twin websocket clients", lambda: len(app.twin.clients)),
             ("grasplook_twin_state_seq", "State messages broadcast", lambda: app.twin.seq),

@@ -183,6 +183,9 @@ def _add_haptic(devices) -> None:
     p.add_argument("--delay", type=float, default=0.0, help="seconds to wait before starting")
     p.add_argument("--forces-csv", default=None, metavar="FILE",
                    help="record the server's force replies here (one CSV row per reply)")
+    p.add_argument("--re-engage", action="store_true",
+                   help="after the server disengages while the motion holds the engage button (a stale input, "
+                        "a host stall, a robot fault), release it and press again, as an operator does")
     _add_realtime_priority(p, "send from the event loop", "as a haptic device's own servo loop runs on a lab PC")
     p.set_defaults(func=_run_haptic)
 
@@ -224,7 +227,8 @@ def _run_haptic(args: argparse.Namespace) -> int:
             raise_priority(args.realtime_priority)
         await asyncio.sleep(args.delay)
         return await play(motion, args.host, port, transport="tcp" if args.tcp else "udp", rate_hz=args.rate,
-                          loops=None if args.loops == 0 else args.loops, on_reply=force_log)
+                          loops=None if args.loops == 0 else args.loops, on_reply=force_log,
+                          re_engage=args.re_engage)
 
     async def main(stop) -> int:
         finished, sent = await until_stopped(send(), stop)

@@ -23,7 +23,10 @@ Safety rules (docs/safety.md):
   sent as such: the arm goes as far as it can along the straight line toward it, or holds;
   `outcome` says whether it follows and why not;
 - the gripper follows the operator while engaged, whether or not the arm can;
-- `stop()` (the twin's stop button) halts the arm now, whatever the engage state.
+- `stop()` (the twin's stop button) halts the arm now, whatever the engage state;
+- a disengage that a host stall caused (the daemon was not scheduled: stale input, or the
+  servo program halted by its watchdog) is named ``host_stall``; it stops the arm like any
+  other, and engaging again needs a release and a press.
 """
 
 from __future__ import annotations
@@ -43,6 +46,10 @@ from grasplook.teleop.motion import MotionStepper
 from grasplook.teleop.outcome import FOLLOW_TOL_M, IDLE, ControlOutcome
 
 _MOTION_SAFETY_MODES = (SafetyMode.NORMAL, SafetyMode.REDUCED)  # the arm may move in these
+# Faults a host stall causes on its own: the servo program's watchdog halts it when the
+# daemon's heartbeats stop, for up to STALL_AFTERMATH_S after the daemon runs again.
+_STALL_FAULTS = ("program_not_ready",)
+STALL_AFTERMATH_S = 0.5
 _ERROR_COUNTERS = {"velocity": "ik_velocity", "unreachable": "ik_unreachable", "joint_limit": "ik_joint_limit",
                    "singular": "singular_zone"}
 
@@ -78,7 +85,8 @@ class ControlLoop:
                  on_event: Callable[[TeleopEvent], None] | None = None,
                  on_target: Callable[[float, tuple, tuple], None] | None = None,
                  on_outcome: Callable[[ControlOutcome], None] | None = None,
-                 clock: Callable[[], float] | None = None) -> None:
+                 clock: Callable[[], float] | None = None,
+                 stall_between: Callable[[float, float], object | None] | None = None) -> None:
         self.tracker = tracker
         self.mapper = mapper
         self.stepper = stepper
@@ -95,8 +103,12 @@ class ControlLoop:
         # left, so the time a step may use is never more than the time that really passed
         # between two targets. None: the step's now_s (tests with a simulated clock).
         self._clock = clock
+        # (t0, t1) → the host stall that overlapped that time, if any (daemon/stalls.py): a
+        # disengage it caused is named host_stall, not blamed on the operator or the robot.
+        self._stall_between = stall_between
         self.engaged = False
         self.hold_reason: str | None = "not_engaged"
+        self.last_disengage: str | None = None  # why the newest disengage happened
         self.outcome: ControlOutcome = IDLE
         self._q_cmd: tuple | None = None
         self._p_cmd: tuple | None = None      # commanded TCP position, base frame, m
@@ -111,7 +123,7 @@ class ControlLoop:
         self._gripper_sent: float | None = None
         self.software_enabled = True
         self.counters = {"ik_unreachable": 0, "ik_joint_limit": 0, "ik_velocity": 0, "clamped": 0,
-                         "rate_limited": 0, "singular_zone": 0, "commands": 0, "held": 0}
+                         "rate_limited": 0, "singular_zone": 0, "commands": 0, "held": 0, "host_stall": 0}
 
     @property
     def target_m(self) -> tuple | None:
@@ -147,7 +159,9 @@ class ControlLoop:
         robot_state = self.robot.state
         if sample is None:
             if self.engaged:
-                self._disengage("haptic_stale", now_s)
+                latest = self.tracker.latest
+                self._disengage(self._unless_stall("haptic_stale", now_s - self.tracker.stale_s if latest is None
+                                                   else latest.received_s, now_s), now_s)
             return
         fault = self._robot_fault(robot_state)
         packet = sample.packet
@@ -158,7 +172,8 @@ class ControlLoop:
         pressed = bool(packet.buttons & BUTTON_ENGAGE)
         if self.engaged:
             if fault is not None:
-                self._disengage(fault, now_s)
+                self._disengage(self._unless_stall(fault, now_s - STALL_AFTERMATH_S, now_s)
+                                if fault in _STALL_FAULTS else fault, now_s)
                 return
             if sample.source != self._source:
                 self._disengage("source_change", now_s)
@@ -211,12 +226,25 @@ class ControlLoop:
         log.info("engaged (source %s, scale %d, locks %s)", sample.source, self.mapper.scale, list(self.mapper.locks))
         self._emit(now_s, "engage", sample.source)
 
+    def _unless_stall(self, reason: str, t0_s: float, t1_s: float) -> str:
+        """``host_stall`` when the process was not scheduled in (t0_s, t1_s]: the stale input or
+        the halted program is the stall's doing, not the operator's or the robot's."""
+        if self._stall_between is None:
+            return reason
+        stall = self._stall_between(t0_s, t1_s)
+        if stall is None:
+            return reason
+        self.counters["host_stall"] += 1
+        log.info("%s after a host stall (%s)", reason, getattr(stall, "describe", lambda: "")())
+        return "host_stall"
+
     def _disengage(self, reason: str, now_s: float) -> None:
         self.hold_reason = reason
         self._armed = reason == "released"
         if not self.engaged:
             return
         self.engaged = False
+        self.last_disengage = reason
         self.mapper.disengage()
         self._source = None
         self.robot.hold()

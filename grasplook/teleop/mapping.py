@@ -49,12 +49,18 @@ class MappedTarget:
 class WorkspaceMapper:
     def __init__(self, *, haptic2base_rotation, scale: int, locks, mode: str, workspace: Workspace,
                  ramp_speed_m_s: float = DEFAULT_RAMP_SPEED_M_S, absolute_haptic_origin_m: Vec3 = (0.0, 0.0, 0.0),
-                 absolute_base_origin_m: Vec3 = (0.0, 0.0, 0.0)) -> None:
+                 absolute_base_origin_m: Vec3 = (0.0, 0.0, 0.0), max_dt_s: float = math.inf) -> None:
+        """``max_dt_s``: the most time one ramp step may count (two controller cycles in the
+        daemon, like the motion stepper's): after a pause — a host stall — the ramp goes on
+        from where it was instead of jumping by the time that passed."""
         if not (math.isfinite(ramp_speed_m_s) and ramp_speed_m_s > 0.0):
             raise ValueError(f"ramp_speed_m_s must be positive, got {ramp_speed_m_s!r}")
         self._r = tuple(tuple(float(v) for v in row) for row in haptic2base_rotation)
         self.workspace = workspace
         self.ramp_speed_m_s = float(ramp_speed_m_s)
+        if not max_dt_s > 0.0:
+            raise ValueError(f"max_dt_s must be positive, got {max_dt_s!r}")
+        self.max_dt_s = float(max_dt_s)
         self._offset: Vec3 = (0.0, 0.0, 0.0)
         self._origin_base: Vec3 | None = None
         self.mode = mode
@@ -160,7 +166,7 @@ class WorkspaceMapper:
         ramping = ox != 0.0 or oy != 0.0 or oz != 0.0
         if ramping:
             last_t = self._last_t_s
-            dt = 0.0 if last_t is None else max(t_s - last_t, 0.0)
+            dt = 0.0 if last_t is None else min(max(t_s - last_t, 0.0), self.max_dt_s)
             size = math.sqrt(ox * ox + oy * oy + oz * oz)
             left = size - self.ramp_speed_m_s * dt
             if left <= 0.0:

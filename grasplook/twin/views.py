@@ -41,7 +41,9 @@ class DaemonViews:
     def __init__(self, *, session_id: str, model: URModel, settings, control_hz: float, workspace, tcp,
                  robot, gripper, control, perception, trials, tracker, tap, supervisor,
                  twin_clients: Callable[[], int], started_s: float | None = None,
-                 realtime: Callable[[], dict] | None = None, video=None, force=None) -> None:
+                 realtime: Callable[[], dict] | None = None, video=None, force=None,
+                 host_stalls: Callable[[], dict] | None = None,
+                 processes: Callable[[], dict] | None = None) -> None:
         self.session_id = session_id
         self.model = model
         self.settings = settings
@@ -60,6 +62,8 @@ class DaemonViews:
         self.twin_clients = twin_clients
         self.realtime = realtime  # scheduling and GC pauses (grasplook/realtime.py)
         self.video = video  # a grasplook.video.hub.VideoHub, or None
+        self.host_stalls = host_stalls  # grasplook.daemon.stalls.StallMonitor.status
+        self.processes = processes  # CPU use of the daemon and its children (grasplook.daemon.cpu_use)
         self.started_s = time.monotonic() if started_s is None else started_s
 
     def hello(self, authorized: bool) -> dict:
@@ -96,4 +100,6 @@ class DaemonViews:
                 "twin_clients": self.twin_clients(), "recording": self.tap.status,
                 "video": self.video.status() if self.video is not None else [],
                 "tasks": self.supervisor.status(),
-                "realtime": None if self.realtime is None else self.realtime()}
+                "realtime": None if self.realtime is None else self.realtime(),
+                "host_stalls": None if self.host_stalls is None else self.host_stalls(),
+                "processes": None if self.processes is None else self.processes()}

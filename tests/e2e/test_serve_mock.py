@@ -10,7 +10,7 @@ from websockets.asyncio.client import connect
 
 from grasplook.config import Settings
 from grasplook.kinematics import IKSolver, get_model, tcp2base
-from tests.e2e.daemon import HapticSender, JointWatcher, start_daemon
+from tests.e2e.daemon import JointWatcher, start_daemon
 
 pytestmark = pytest.mark.slow
 
@@ -49,11 +49,17 @@ def expected_q(delta_haptic_m, scale) -> tuple:
     return solver.solve(tuple(target), tuple(map(tuple, start[:3, :3])), Q_START)
 
 
+def handle_correction_m(q_now, q_want, scale) -> np.ndarray:
+    """The handle motion (haptic frame, m) that takes the tool from q_now's TCP to q_want's."""
+    error_base = tcp2base(MODEL, q_want, TCP2FLANGE)[:3, 3] - tcp2base(MODEL, q_now, TCP2FLANGE)[:3, 3]
+    return np.asarray(SETTINGS.mapping.haptic2base_rotation).T @ error_base / scale
+
+
 async def test_engaged_motion_reaches_the_ik_solution_and_sigterm_exits_0(daemon):
     await wait_ready(daemon.twin_url)
     watcher = JointWatcher(daemon.rtde_port)
     await watcher.start()
-    haptic = HapticSender(daemon.udp)
+    haptic = daemon.operator()
     try:
         await watcher.wait_samples(5)
         assert watcher.q == pytest.approx(Q_START, abs=1e-6)
@@ -65,12 +71,15 @@ async def test_engaged_motion_reaches_the_ik_solution_and_sigterm_exits_0(daemon
         delta = (-0.03, 0.0, -0.02)
         await haptic.play(lambda u: tuple(d * u for d in delta), 1.5)
         want = expected_q(delta, SETTINGS.mapping.scale)
+        hold = np.asarray(delta)
         for _ in range(10):  # hold there while the arm settles (a loaded machine gets up to 5 s)
-            await haptic.play(lambda u: delta, 0.5)
+            await haptic.play(lambda u, hold=hold: tuple(hold), 0.5)
             if watcher.q == pytest.approx(want, abs=2e-3):
                 break
-        assert watcher.q == pytest.approx(want, abs=2e-3)
-        await haptic.play(lambda u: delta, 1.0)  # and settles there (servoj smoothing converges)
+            if haptic.re_engages:  # a host stall cost ground in clutch mode: steer by what the arm shows
+                hold = hold + handle_correction_m(watcher.q, want, SETTINGS.mapping.scale)
+        assert watcher.q == pytest.approx(want, abs=2e-3), f"re-engaged {haptic.re_engages} times"
+        await haptic.play(lambda u: tuple(hold), 1.0)  # and settles there (servoj smoothing converges)
         # stale input (no packets): the arm stays where it is
         q_held = watcher.q
         await asyncio.sleep(0.5)

@@ -9,7 +9,7 @@ from grasplook.config import Settings
 from grasplook.kinematics import get_model, tcp2base
 from grasplook.trials.analysis import analyze
 from grasplook.twin.client import TwinClient
-from tests.e2e.daemon import HapticSender, start_daemon
+from tests.e2e.daemon import start_daemon
 
 pytestmark = pytest.mark.slow
 
@@ -34,7 +34,7 @@ async def test_recorded_trial_analyses_into_tables_and_figures(tmp_path):
             reply = await twin.command("trial_start", participant="P01", mode="VR", attempt=1,
                                        target_m=[float(v) for v in target])
             assert reply["type"] == "ack", reply
-            haptic = HapticSender(daemon.udp)
+            haptic = daemon.operator()
             await haptic.release()
             await haptic.play(lambda u: tuple(delta * u), 1.5)
             await haptic.play(lambda u: tuple(delta), 0.8)            # settle on the target

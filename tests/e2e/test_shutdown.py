@@ -17,7 +17,7 @@ import time
 import pytest
 
 from grasplook.daemon.app import SHUTDOWN_BOUND_S
-from tests.e2e.daemon import HapticSender, spawn_daemon, start_daemon, wait_for_log
+from tests.e2e.daemon import spawn_daemon, start_daemon, wait_for_log
 from tests.e2e.test_serve_mock import wait_ready
 
 pytestmark = pytest.mark.slow
@@ -84,7 +84,7 @@ def test_signal_while_connecting_to_a_silent_controller(tmp_path):
 
 async def test_signal_while_engaged_stops_the_robot_first(tmp_path):
     daemon = start_daemon(tmp_path, QUIET)
-    sender = HapticSender(daemon.udp)
+    sender = daemon.operator()
     try:
         await wait_ready(daemon.twin_url)
         sender.send(buttons=0)  # an observed release, then the press engages

@@ -98,10 +98,13 @@ async def test_two_cameras_a_file_and_a_missing_device(daemon):
         assert [c["id"] for c in cameras] == ["wrist", "isometric", "clip", "unplugged"]
         assert cameras[0] == {"id": "wrist", "name": "Gripper camera", "width": 320, "height": 240, "fps": FPS,
                               "available": cameras[0]["available"], "reason": cameras[0]["reason"]}
+        stalled_s = daemon.host_stall_s()
         frames = await receive_frames(ws, ["wrist", "isometric", "clip"], WINDOW_S)
+        stalled_s = daemon.host_stall_s() - stalled_s  # time the host took from everyone meanwhile
     assert set(frames) == {0, 1, 2}
     for index, got in frames.items():
-        assert len(got) >= 0.8 * FPS * WINDOW_S, (index, len(got))  # >= 80 % of the configured rate
+        # >= 80 % of the configured rate over the time the machine was running
+        assert len(got) >= 0.8 * FPS * (WINDOW_S - stalled_s), (index, len(got), stalled_s)
         assert all(image.shape == (240, 320, 3) for _, _, image, _ in got)
         times = [t for t, _, _, _ in got]
         assert times == sorted(times)

@@ -18,7 +18,7 @@ from grasplook.haptic.force_reply import encode as encode_reply
 from grasplook.haptic.force_reply import encode_tcp as encode_reply_tcp
 from grasplook.haptic.packet import BUTTON_ENGAGE, TcpDeframer, decode
 from grasplook.mocks.haptic.force_log import COLUMNS, ForceLog, read_force_log
-from grasplook.mocks.haptic.motions import get_motion, wall
+from grasplook.mocks.haptic.motions import Motion, get_motion, wall
 from grasplook.mocks.haptic.player import play
 
 
@@ -114,3 +114,66 @@ def test_cli_records_forces_csv(tmp_path, capsys):
 def test_cli_unwritable_csv_is_a_usage_error(tmp_path, capsys):
     assert main(["mock", "haptic", "--forces-csv", str(tmp_path / "missing" / "f.csv")]) == 2
     assert "--forces-csv" in capsys.readouterr().err
+
+
+class _Disengaging(asyncio.DatagramProtocol):
+    """A server that engages on a press after a release and disengages once, `drop_after` packets
+    into the press (as after a stale input or a host stall): replies carry its engaged flag."""
+
+    def __init__(self, drop_after=60):
+        self.packets = []
+        self.engaged = False
+        self.armed = False
+        self.dropped = False
+        self.pressed_count = 0
+        self.drop_after = drop_after
+
+    def connection_made(self, transport):
+        self.transport = transport
+
+    def datagram_received(self, data, addr):
+        packet = decode(data)
+        self.packets.append(packet)
+        pressed = packet.engaged
+        if not pressed:
+            self.armed, self.engaged = True, False
+        elif self.armed and not self.engaged:
+            self.engaged, self.armed = True, False
+        if self.engaged:
+            self.pressed_count += 1
+            if self.pressed_count == self.drop_after and not self.dropped:
+                self.engaged, self.dropped = False, True
+        self.transport.sendto(encode_reply(ForceReply(packet.seq, (0.0, 0.0, 0.0), 0.0,
+                                                      FLAG_ENGAGED if self.engaged else 0)), addr)
+
+
+async def _play_against_a_disengaging_server(re_engage):
+    server = _Disengaging()
+    transport, _ = await asyncio.get_running_loop().create_datagram_endpoint(lambda: server,
+                                                                             local_addr=("127.0.0.1", 0))
+    try:
+        held = get_motion("hold")
+        motion = Motion("hold", 1.5, held.at)
+        await asyncio.wait_for(play(motion, "127.0.0.1", transport.get_extra_info("sockname")[1], rate_hz=200.0,
+                                    re_engage=re_engage), 30)
+    finally:
+        transport.close()
+    return server
+
+
+def _presses(packets):
+    return sum(1 for a, b in zip(packets, packets[1:]) if b.engaged and not a.engaged)
+
+
+async def test_re_engage_releases_and_presses_again_after_the_server_disengaged():
+    server = await _play_against_a_disengaging_server(re_engage=True)
+    assert server.dropped and server.engaged, "the player did not get the server engaged again"
+    assert _presses(server.packets) == 2  # the motion's own press, and one after the disengage
+    first_press = next(i for i, p in enumerate(server.packets) if p.engaged)
+    released_later = [p for p in server.packets[first_press:] if not p.engaged]
+    assert 5 <= len(released_later) <= 20  # released for ~50 ms at 200 Hz, once
+
+
+async def test_without_re_engage_the_player_keeps_pressing_and_stays_disengaged():
+    server = await _play_against_a_disengaging_server(re_engage=False)
+    assert server.dropped and not server.engaged and _presses(server.packets) == 1

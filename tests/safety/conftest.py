@@ -18,7 +18,11 @@ class Harness:
         self.app = app
         self.endpoints = endpoints
         self.mock_robot = app.mocks[0]
-        self.haptic = HapticSender(tuple(_split(endpoints.haptic_udp)))
+        # The operator carries on after a host stall disengaged them (release, press, make up
+        # the lost ground), and only then: any other disengage is what a test is about.
+        self.haptic = HapticSender(tuple(_split(endpoints.haptic_udp)),
+                                   carry_on=lambda: app.control.last_disengage == "host_stall",
+                                   clutch=lambda: app.mapper.mode == "clutch")
 
     async def wait_ready(self, timeout_s: float = 10.0) -> None:
         deadline = time.monotonic() + timeout_s
@@ -31,6 +35,21 @@ class Harness:
         while not predicate():
             assert time.monotonic() < deadline, f"timed out waiting for {what}"
             await asyncio.sleep(0.005)
+
+    async def engaged_again(self, timeout_s: float = 2.0) -> None:
+        """Engaged now, or again within ``timeout_s`` once the operator carried on after a host stall."""
+        await self.wait_for(lambda: self.app.control.engaged, timeout_s,
+                            f"engaged (hold_reason {self.app.control.hold_reason}, last disengage "
+                            f"{self.app.control.last_disengage}, host stalls {self.app.stalls.count})")
+
+    async def play_engaged(self, path, seconds: float) -> None:
+        """Play ``path``; where a host stall disengaged the operator near the end, hold its last
+        point until they are engaged again (at most three more half-seconds)."""
+        await self.haptic.play(path, seconds)
+        for _ in range(3):
+            if self.app.control.engaged or self.app.control.last_disengage != "host_stall":
+                return
+            await self.haptic.play(lambda u: path(1.0), 0.5)
 
     def q(self) -> tuple:
         return self.mock_robot.history()[-1].q_rad

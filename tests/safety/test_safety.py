@@ -40,9 +40,12 @@ async def test_dead_man_release_stops_following(harness):
 
 async def test_stale_input_holds_disengages_and_needs_reengage(harness):
     await harness.engage_and_move()
+    stalls = harness.app.stalls.count
     await asyncio.sleep(0.25)  # > stale_s without packets
     assert not harness.app.control.engaged
-    assert harness.app.control.hold_reason == "haptic_stale"
+    # the sender stopped: its input went stale — unless a host stall froze us both meanwhile
+    assert harness.app.control.hold_reason == "haptic_stale" or (
+        harness.app.control.hold_reason == "host_stall" and harness.app.stalls.count > stalls)
     q_held = harness.q()
     await harness.haptic.play(lambda u: (-0.03 * u, 0.0, 0.0), 0.3)  # button still held: no motion
     await asyncio.sleep(0.1)
@@ -57,7 +60,7 @@ async def test_twin_stop_halts_within_a_cycle_regardless_of_engage(harness):
     await harness.release()
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, -0.02 * u), 2.0))
     await asyncio.sleep(0.5)
-    assert harness.app.control.engaged
+    await harness.engaged_again()
     async with connect(harness.endpoints.twin_url) as ws:
         await ws.recv()
         await ws.send(json.dumps({"type": "command", "command": "stop", "id": 1}))
@@ -84,7 +87,7 @@ async def test_link_stall_watchdog_halts_the_arm(harness):
     await harness.release()
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 2.0))
     await asyncio.sleep(0.5)
-    assert harness.app.control.engaged
+    await harness.engaged_again()
     harness.mock_robot.set_streaming(False)  # no state packages → no heartbeats from the driver
     # the program's own watchdog: it reports, then stopj brings every joint to rest (a program
     # that only stopped calling servoj would creep on toward its last target)
@@ -105,7 +108,7 @@ async def test_link_drop_reconnects_and_waits_for_reengage(harness):
     await harness.release()
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 2.0))
     await asyncio.sleep(0.5)
-    assert harness.app.control.engaged
+    await harness.engaged_again()
     harness.mock_robot.drop_connections()
     await harness.wait_for(lambda: not harness.app.control.engaged, 1.0, "disengage")
     assert harness.app.control.hold_reason == "robot_disconnected"

@@ -180,7 +180,7 @@ async def test_first_packet_with_the_button_held_does_not_move(harness):
     assert not harness.app.control.engaged and harness.app.control.counters["commands"] == 0
     assert max(abs(a - b) for a, b in zip(harness.q(), q0)) < 1e-9
     await harness.release((-0.03, 0.0, 0.0))
-    await harness.haptic.play(lambda u: (-0.03 - 0.02 * u, 0.0, 0.0), 0.5)
+    await harness.play_engaged(lambda u: (-0.03 - 0.02 * u, 0.0, 0.0), 0.5)
     assert harness.app.control.engaged
     assert max(abs(a - b) for a, b in zip(harness.q(), q0)) > 0.01
 
@@ -262,7 +262,8 @@ async def test_absolute_mode_engage_and_changes_while_engaged_move_no_faster_tha
         t0 = time.monotonic()
         hold = asyncio.create_task(h.haptic.play(lambda u: handle, 5.0))
         await asyncio.sleep(2.0)  # engage: the ~7 cm to the absolute target ramps out
-        assert h.app.control.engaged and h.app.control.outcome.following
+        await h.engaged_again()
+        await h.wait_for(lambda: h.app.control.outcome.following, 2.0, "following")
         await command(h.endpoints.twin_url, command="set_scale", value=5)  # a 2 cm jump: ramped
         await asyncio.sleep(0.8)
         await command(h.endpoints.twin_url, command="set_locks", axes=["y"])

@@ -53,7 +53,7 @@ class FakeGripper:
 
 
 def make_loop(locks=(), scale=3, policy="refuse", tool_speed=10.0, fixed_rotation=None, mode="clutch",
-              speed_fraction=1.0, workspace=None, **mapper_kw):
+              speed_fraction=1.0, workspace=None, stall_between=None, **mapper_kw):
     robot = FakeRobot()
     tracker = HapticTracker(stale_s=0.1)
     ws = workspace or Workspace((0.0, 0.0, MODEL.d1), 0.45, 0.02, 0.12)
@@ -68,7 +68,7 @@ def make_loop(locks=(), scale=3, policy="refuse", tool_speed=10.0, fixed_rotatio
         tracker=tracker, mapper=mapper, stepper=stepper, robot=robot, gripper=gripper,
         tool_rotation_at=lambda q: tuple(map(tuple, tcp2base(MODEL, q, TCP2FLANGE)[:3, :3])),
         tool_position_at=lambda q: tuple(tcp2base(MODEL, q, TCP2FLANGE)[:3, 3]),
-        fixed_tool_rotation=fixed_rotation, on_event=events.append)
+        fixed_tool_rotation=fixed_rotation, on_event=events.append, stall_between=stall_between)
     return loop, robot, tracker, events, gripper
 
 
@@ -116,6 +116,72 @@ def test_follows_only_while_engaged_and_lands_on_the_mapped_target():
     op.send((0.02, 0.0, 0.0), buttons=0)
     assert not loop.engaged and robot.holds == 1 and len(robot.targets) == n
     assert [e.kind for e in events] == ["engage", "disengage"]
+
+
+class Stalls:
+    """Stand-in for daemon/stalls.py: host stalls as (start_s, end_s) windows."""
+
+    def __init__(self):
+        self.windows = []
+        self.asked = []
+
+    def __call__(self, t0_s, t1_s):
+        self.asked.append((t0_s, t1_s))
+        return next((w for w in self.windows if w[1] > t0_s and w[0] <= t1_s), None)
+
+
+def test_input_stale_because_of_a_host_stall_is_named_host_stall_and_still_needs_a_new_press():
+    stalls = Stalls()
+    loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
+    op = Operator(loop, tracker)
+    op.engage()
+    stalls.windows.append((op.t + 0.001, op.t + 0.15))  # the daemon and the sender frozen together
+    loop.step(op.t + 0.15)
+    assert not loop.engaged and loop.hold_reason == "host_stall" and robot.holds == 1
+    assert stalls.asked[-1] == (pytest.approx(op.t), pytest.approx(op.t + 0.15))
+    assert [e.detail for e in events if e.kind == "disengage"] == ["host_stall"]
+    assert loop.counters["host_stall"] == 1
+    op.t += 0.15
+    op.send()  # the sender resumes with the button held: nothing resumes by itself
+    assert not loop.engaged
+    op.engage()
+    assert loop.engaged
+
+
+def test_stale_input_without_a_stall_is_still_the_operators():
+    stalls = Stalls()
+    stalls.windows.append((0.0, 50.0))  # long before this operator's packets
+    loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
+    op = Operator(loop, tracker)
+    op.engage()
+    loop.step(op.t + 0.2)
+    assert loop.hold_reason == "haptic_stale" and loop.counters["host_stall"] == 0
+
+
+def test_the_servo_program_halted_just_after_a_host_stall_is_named_host_stall():
+    stalls = Stalls()
+    loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
+    op = Operator(loop, tracker)
+    op.engage()
+    stalls.windows.append((op.t, op.t + 0.06))  # shorter than stale_s: the watchdog tripped, the input did not
+    robot.state = replace(robot.state, program_ready=False)
+    op.send(cycle=False)
+    assert loop.hold_reason == "host_stall" and not loop.engaged
+
+
+def test_a_robot_fault_long_after_a_stall_keeps_its_name():
+    stalls = Stalls()
+    loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
+    op = Operator(loop, tracker)
+    op.engage()
+    stalls.windows.append((op.t - 5.0, op.t - 4.9))
+    robot.state = replace(robot.state, program_ready=False)
+    op.send(cycle=False)
+    assert loop.hold_reason == "program_not_ready"
+    robot.state = replace(robot.state, program_ready=True, safety_mode=3)  # a protective stop is never a stall's
+    op.send(buttons=0)
+    op.send()
+    assert loop.hold_reason == "robot_safety_stop"
 
 
 def test_stale_input_disengages_and_needs_a_new_press():

@@ -111,6 +111,21 @@ def test_absolute_engage_ramps_at_the_ramp_speed():
     assert last == pytest.approx((-0.3, 0.0, 0.3)) and m.offset_m == (0.0, 0.0, 0.0)
 
 
+def test_a_pause_does_not_buy_a_long_ramp_step():
+    """After a host stall the ramp goes on from where it was: one step counts at most max_dt_s."""
+    m = mapper(mode="absolute", absolute_base_origin_m=(-0.3, 0.0, 0.3), ramp_speed_m_s=0.05, max_dt_s=0.016)
+    m.engage((0.0, 0.0, 0.0), TOOL, 0.0)
+    first = m.map((0.0, 0.0, 0.0), 0.008).target_m
+    after_pause = m.map((0.0, 0.0, 0.0), 0.308).target_m  # 300 ms later
+    assert math.dist(first, after_pause) == pytest.approx(0.05 * 0.016)
+    unbounded = mapper(mode="absolute", absolute_base_origin_m=(-0.3, 0.0, 0.3), ramp_speed_m_s=0.05)
+    unbounded.engage((0.0, 0.0, 0.0), TOOL, 0.0)
+    jump = math.dist(unbounded.map((0.0, 0.0, 0.0), 0.008).target_m, unbounded.map((0.0, 0.0, 0.0), 0.308).target_m)
+    assert jump == pytest.approx(0.05 * 0.3)
+    with pytest.raises(ValueError, match="max_dt_s"):
+        mapper(max_dt_s=0.0)
+
+
 @pytest.mark.parametrize("change", ["scale", "locks", "mode"])
 def test_changes_while_engaged_in_absolute_mode_ramp(change):
     m = mapper(scale=1, mode="absolute", absolute_base_origin_m=TOOL, ramp_speed_m_s=0.05)

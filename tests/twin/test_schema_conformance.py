@@ -12,7 +12,7 @@ from websockets.asyncio.client import connect
 
 from grasplook.trials.synthetic import write_session
 from grasplook.twin.replay import ReplayServer
-from tests.e2e.daemon import HapticSender, start_daemon
+from tests.e2e.daemon import start_daemon
 from tests.twin.schema_check import assert_valid, schema_errors
 
 COMMANDS = [
@@ -55,7 +55,7 @@ async def test_live_server_and_its_replay_validate(tmp_path):
                     live.append(m)
                 for message in COMMANDS:
                     await ws.send(json.dumps(message))
-                haptic = HapticSender(daemon.udp)
+                haptic = daemon.operator()
                 await haptic.release()  # the daemon engages on a press after a release it has seen
                 await haptic.play(lambda u: (0.0, 0.0, -0.02 * u), 0.6)
                 haptic.close()

@@ -25,6 +25,8 @@ import pytest
 from twin_fake import free_port
 from viewer_helpers import arm_pixels, wait_for
 
+from tests.e2e.daemon import disengages_in
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -66,24 +68,48 @@ def daemon(tmp_path):
 
 
 class HapticSender(threading.Thread):
-    """Releases, then holds the dead-man (bit 0) and moves the handle in a small circle, 200 Hz."""
+    """Releases, then holds the dead-man (bit 0) and moves the handle in a small circle, 200 Hz.
 
-    def __init__(self, address: str) -> None:
+    After a host stall disengaged it (the daemon's log says so), it lets go for 50 ms and
+    presses again, as an operator does; after any other disengage it keeps holding."""
+
+    def __init__(self, address: str, carry_on=lambda: False) -> None:
         super().__init__(daemon=True)
         host, port = address.rsplit(":", 1)
         self.address = (host, int(port))
+        self.carry_on = carry_on
         self.stop_event = threading.Event()
 
     def run(self) -> None:
+        from grasplook.haptic.force_reply import ReplyError
+        from grasplook.haptic.force_reply import decode as decode_reply
         from grasplook.haptic.packet import HapticPacket, encode
 
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.connect(self.address)
+        sock.setblocking(False)
         seq, t0 = 0, time.monotonic()
+        engaged = followed = False
+        release_until = 0.0
         while not self.stop_event.is_set() and time.monotonic() - t0 < 60:
-            t = time.monotonic() - t0
+            now = time.monotonic()
+            t = now - t0
+            while True:
+                try:
+                    engaged = decode_reply(sock.recv(256)).engaged
+                except (BlockingIOError, InterruptedError):
+                    break
+                except (OSError, ReplyError):
+                    continue
+            followed = followed or engaged
+            if followed and not engaged and now >= release_until + 0.25 and self.carry_on():
+                release_until = now + 0.05
             position = (0.03 * math.sin(t * 2.0), 0.03 * math.cos(t * 2.0) - 0.03, 0.0)
-            buttons = 1 if t > 0.1 else 0  # the daemon engages on a press it has seen
-            sock.sendto(encode(HapticPacket(seq, time.monotonic(), position, 0.0, buttons)), self.address)
+            buttons = 1 if t > 0.1 and now >= release_until else 0  # the daemon engages on a press it has seen
+            try:
+                sock.send(encode(HapticPacket(seq, time.monotonic(), position, 0.0, buttons)))
+            except OSError:
+                pass
             seq += 1
             time.sleep(0.005)
         sock.close()
@@ -117,7 +143,10 @@ def test_viewer_on_the_real_daemon(browser, screenshot, daemon):
     # (the daemon wants the press after the engage) and move the handle.
     browser.find_element("id", "engage").click()
     wait_for(browser, "document.getElementById('reply').textContent === 'ok: engage'")
-    sender = HapticSender(daemon["haptic_udp"])
+    def after_a_host_stall() -> bool:
+        return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] == ["host_stall"]
+
+    sender = HapticSender(daemon["haptic_udp"], carry_on=after_a_host_stall)
     sender.start()
     try:
         q0 = browser.execute_script("return window.grasplookViewer.twin.state.robot.q")

@@ -16,7 +16,7 @@ from typing import Callable
 
 from grasplook.haptic.force_reply import ForceReply, ReplyDeframer, ReplyError
 from grasplook.haptic.force_reply import decode as decode_reply
-from grasplook.haptic.packet import HapticPacket, encode, encode_tcp
+from grasplook.haptic.packet import BUTTON_ENGAGE, HapticPacket, encode, encode_tcp
 from grasplook.mocks.haptic.motions import Motion
 
 log = logging.getLogger("grasplook.mock.haptic")
@@ -26,16 +26,18 @@ _SENT_KEPT = 4096  # packets remembered for matching replies
 
 
 class _Replies:
-    """Match replies to the packets they answer and pass them on."""
+    """Match replies to the packets they answer and pass them on; keep the server's engaged flag."""
 
-    def __init__(self, on_reply: OnReply | None) -> None:
+    def __init__(self, on_reply: OnReply | None, keep_sent: bool = False) -> None:
         self.on_reply = on_reply
+        self.keep_sent = keep_sent or on_reply is not None
         self.sent: OrderedDict[int, HapticPacket] = OrderedDict()
         self.received = 0
         self.rejected = 0
+        self.not_engaged_since_s: float | None = None  # the first of the replies in a row saying "not engaged"
 
     def remember(self, packet: HapticPacket) -> None:
-        if self.on_reply is None:
+        if not self.keep_sent:
             return
         self.sent[packet.seq] = packet
         if len(self.sent) > _SENT_KEPT:
@@ -50,8 +52,47 @@ class _Replies:
                 log.warning("%s (%d rejected so far)", exc, self.rejected)
             return
         self.received += 1
+        now = time.monotonic()
+        if reply.engaged:
+            self.not_engaged_since_s = None
+        elif self.not_engaged_since_s is None:
+            self.not_engaged_since_s = now
         if self.on_reply is not None:
-            self.on_reply(reply, self.sent.get(reply.seq), time.monotonic())
+            self.on_reply(reply, self.sent.get(reply.seq), now)
+
+
+class _ReEngage:
+    """The operator's hand after a disengage: when the motion holds the engage button but the
+    server's replies have said "not engaged" for ``after_s`` (a stale input, a host stall, a
+    robot fault), let go of the button for ``release_s`` and press again — what the daemon asks
+    of an operator after any disengage (docs/safety.md). Nothing here resumes motion by itself:
+    the server engages only on the press it sees after the release."""
+
+    def __init__(self, replies: _Replies, after_s: float = 0.15, release_s: float = 0.05) -> None:
+        self.replies = replies
+        self.after_s = after_s
+        self.release_s = release_s
+        self.releasing_until_s = 0.0
+        self.pressed_since_s: float | None = None
+        self.count = 0
+
+    def buttons(self, wanted: int, now_s: float) -> int:
+        if not wanted & BUTTON_ENGAGE:
+            self.pressed_since_s = None
+            return wanted
+        if now_s < self.releasing_until_s:
+            return wanted & ~BUTTON_ENGAGE
+        if self.pressed_since_s is None:
+            self.pressed_since_s = now_s
+        since = self.replies.not_engaged_since_s
+        if since is not None and now_s - max(since, self.pressed_since_s) >= self.after_s:
+            self.releasing_until_s = now_s + self.release_s
+            self.pressed_since_s = None
+            self.count += 1
+            log.info("not engaged for %.0f ms while pressing: releasing and pressing again (%d)",
+                     (now_s - since) * 1e3, self.count)
+            return wanted & ~BUTTON_ENGAGE
+        return wanted
 
 
 def _drain_udp(udp: socket.socket, replies: _Replies) -> None:
@@ -79,11 +120,13 @@ async def _read_tcp(reader: asyncio.StreamReader, replies: _Replies) -> None:
 
 async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", rate_hz: float = 500.0,
                loops: int | None = 1, start_seq: int = 0, on_reply: OnReply | None = None,
-               linger_s: float = 0.05) -> int:
+               linger_s: float = 0.05, re_engage: bool = False) -> int:
     """Send the motion at `rate_hz` on an absolute schedule; return the packets sent.
 
     `loops=None` repeats forever. TCP reconnects once per second while the server is away.
-    Replies are read while playing and for `linger_s` after the last packet."""
+    Replies are read while playing and for `linger_s` after the last packet. `re_engage`:
+    release and press again after the server disengaged while the motion holds the button
+    (`_ReEngage`), as an operator does."""
     loop = asyncio.get_running_loop()
     period = 1.0 / rate_hz
     seq = start_seq
@@ -91,6 +134,7 @@ async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", 
     writer = None
     reader_task: asyncio.Task | None = None
     replies = _Replies(on_reply)
+    hand = _ReEngage(replies) if re_engage else None
     udp = None
     if transport == "udp":
         udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -109,6 +153,8 @@ async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", 
                 if delay > 0:
                     await asyncio.sleep(delay)
                 position, gripper, buttons = motion.at(t)
+                if hand is not None:
+                    buttons = hand.buttons(buttons, time.monotonic())
                 packet = HapticPacket(seq & 0xFFFFFFFF, time.monotonic(), position, gripper, buttons)
                 seq += 1
                 k += 1
