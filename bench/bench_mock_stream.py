@@ -1,13 +1,17 @@
-"""Engaged `serve --mock` teleop beside CPU hogs: gaps in the recorded robot stream, disengages.
+"""Engaged `serve --mock` teleop beside CPU hogs: gaps in the recorded robot stream, halts and
+disengages, each set against the host stalls the daemon counted.
 
-    .venv/bin/python bench/bench_mock_stream.py [--seconds 60] [--hogs 2] [--model ur3]
+    .venv/bin/python bench/bench_mock_stream.py [--seconds 60] [--hogs 2] [--model ur3] [--video-clients 1]
 
-Runs `grasplook serve --mock` (mock robot, gripper and camera in the daemon, perception on
-with the shipped detector), a 500 Hz engaged haptic circle from another process, and
-`--hogs` CPU-bound programs at normal priority. Afterwards it reads the session recording:
-the largest gap between consecutive robot states (arrival time and the controller's own
-timestamp), the number over 20 ms, the teleop events (any disengage but the operator's is
-a failure), and the perception frames.
+Runs `grasplook serve --mock` (perception on with the shipped detector, the mock cameras
+streaming to `--video-clients` websocket clients that want every camera), a 500 Hz engaged
+haptic circle from another process under SCHED_FIFO `--haptic-priority` that releases and
+presses again after a disengage, and `--hogs` CPU-bound programs at normal priority.
+Afterwards it reads the session recording: gaps between consecutive robot states (arrival
+time and the controller's own timestamp), the number over 20 ms, servo-program halts
+(program_ready falling), disengages by reason, and the host stalls (`host_stall` events);
+each gap and halt is counted inside a stall (a stall's window plus 20 ms after) or outside.
+The daemon's own figures are the ones outside. Each process's CPU use comes from /health.
 """
 
 from __future__ import annotations
@@ -43,27 +47,34 @@ def main() -> None:
     parser.add_argument("--haptic-priority", type=int, default=30,
                         help="SCHED_FIFO priority of the mock operator's sender (0 = normal; see bench_cycle.py)")
     parser.add_argument("--model", default="ur3", help="UR model (ur3: CB3 125 Hz, the shipped default)")
+    parser.add_argument("--video-clients", type=int, default=1, help="websocket clients that want every camera")
+    parser.add_argument("--no-camera", action="store_true", help="mock camera (and perception) off")
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="grasplook-bench-stream-"))
     ready = tmp / "ready.json"
     env = {**os.environ, "GRASPLOOK_TWIN__PORT": "0", "GRASPLOOK_HAPTIC__UDP_PORT": "0",
            "GRASPLOOK_HAPTIC__TCP_PORT": "0", "GRASPLOOK_ROBOT__RTDE_PORT": "0", "GRASPLOOK_ROBOT__SCRIPT_PORT": "0",
            "GRASPLOOK_ROBOT__DASHBOARD_PORT": "0", "GRASPLOOK_GRIPPER__PORT": "0",
-           "GRASPLOOK_ROBOT__MODEL": args.model, "GRASPLOOK_RECORDING__DIRECTORY": str(tmp / "sessions")}
+           "GRASPLOOK_ROBOT__MODEL": args.model, "GRASPLOOK_RECORDING__DIRECTORY": str(tmp / "sessions"),
+           **({"GRASPLOOK_MOCK__CAMERA": "false"} if args.no_camera else {})}
     log = open(tmp / "serve.log", "wb")
     daemon = subprocess.Popen([sys.executable, "-m", "grasplook", "serve", "--mock", "--ready-file", str(ready)],
                               env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     hogs: list[subprocess.Popen] = []
-    haptic = None
+    haptic = viewers = None
     try:
         wait_for(lambda: ready.exists() or daemon.poll() is not None, 120, "the daemon")
         endpoints = json.loads(ready.read_text())
         url = endpoints["health_url"]
         udp_port = endpoints["haptic_udp"].rsplit(":", 1)[1]
         haptic = subprocess.Popen([sys.executable, "-m", "grasplook", "mock", "haptic", "--port", udp_port,
-                                   "--motion", "circle", "--rate", "500", "--loops", "0",
+                                   "--motion", "circle", "--rate", "500", "--loops", "0", "--re-engage",
                                    "--realtime-priority", str(args.haptic_priority)], cwd=ROOT)
         wait_for(lambda: health(url)["teleop"]["engaged"], 30, "engaged teleop")
+        if args.video_clients:
+            viewers = subprocess.Popen([sys.executable, str(ROOT / "bench" / "_video_clients.py"),
+                                        endpoints["twin_url"], str(args.video_clients), str(args.seconds + 5)],
+                                       stdout=subprocess.DEVNULL, cwd=ROOT)
         hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
         before = health(url)
         stat0, load0 = cpu_times(), load_average()
@@ -72,11 +83,12 @@ def main() -> None:
         stat1, load1 = cpu_times(), load_average()
         after = health(url)
     finally:
-        for process in hogs + ([haptic] if haptic else []):
+        helpers = hogs + [p for p in (haptic, viewers) if p is not None]
+        for process in helpers:
             process.terminate()
         daemon.send_signal(signal.SIGINT)
         daemon.wait(30)
-        for process in hogs + ([haptic] if haptic else []):
+        for process in helpers:
             process.wait(5)
     recording = read_recording(tmp / "sessions" / after["session_id"])
     robot = recording.channel("robot")
@@ -91,11 +103,27 @@ def main() -> None:
     reasons = collections.Counter(m.get("reason") for t, m in recording.channel("events")
                                   if lo <= t <= hi and m.get("event") == "disengage")
     frames = after["perception"]["frames"] - before["perception"]["frames"]
+    stalls = [(m["start_s"], m["start_s"] + m["duration_s"]) for _, m in recording.channel("events")
+              if m.get("event") == "host_stall" and lo - 1.0 <= m["start_s"] <= hi]
+
+    def in_stall(t0: float, t1: float) -> bool:
+        return any(t1 > a and t0 <= b + 0.020 for a, b in stalls)
+
+    arrival_pairs = list(zip(pairs, pairs[1:]))
+    outside = [b[0] - a[0] for a, b in arrival_pairs if not in_stall(a[0], b[0])]
+    ready = [(t, m["program_ready"]) for t, m in robot if lo <= t <= hi]
+    halts = [t for (_, was), (t, now) in zip(ready, ready[1:]) if was and not now]
+    halts_outside = [t for t in halts if not in_stall(t - 0.5, t)]
     print(json.dumps({
         "seconds": args.seconds, "hogs": args.hogs, "haptic_priority": args.haptic_priority, "model": args.model, "states": len(pairs),
         "max_gap_arrival_ms": round(max(gaps_arrival) * 1e3, 2) if gaps_arrival else None,
         "gaps_over_20ms": sum(1 for g in gaps_arrival if g > 0.020),
         "max_gap_controller_ms": round(max(gaps_stamp) * 1e3, 2) if gaps_stamp else None,
+        "host_stalls": len(stalls), "host_stall_ms": round(sum(b - a for a, b in stalls) * 1e3, 1),
+        "max_gap_outside_stalls_ms": round(max(outside) * 1e3, 2) if outside else None,
+        "gaps_over_20ms_outside_stalls": sum(1 for g in outside if g > 0.020),
+        "halts": len(halts), "halts_outside_stalls": len(halts_outside),
+        "processes": after.get("processes"),
         "events": dict(events), "disengage_reasons": dict(reasons), "perception_frames": frames,
         "scheduling": (after.get("realtime") or {}).get("scheduling"),
         "gc": (after.get("realtime") or {}).get("gc"),

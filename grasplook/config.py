@@ -185,6 +185,7 @@ class MockSettings(_Section):
         2.2856, -1.3328, 1.6115, 0.0011, 2.6883, -2.8888)
     gripper_object_width_mm: float = Field(0.0, ge=0.0, le=85.0)
     camera: bool = True
+    devices_process: bool = True
 
 
 class DaemonSettings(_Section):

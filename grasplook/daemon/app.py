@@ -120,6 +120,7 @@ class Application:
         self.control_rate_hz = s.robot.frequency_hz or model.rtde_rate_hz
         self.tracker = HapticTracker(s.haptic.stale_s)
         self.tap = RecordingTap(s.recording, self.session_id, self.tcp.pose)
+        self.stalls.on_stall = lambda stall: self.tap.event(stall.end_s, stall.as_event())
         rate_hz = self.control_rate_hz
         center = s.workspace.center_m or (0.0, 0.0, model.d1)
         self.workspace = Workspace(center, s.workspace.radius_m, s.workspace.floor_z_m, s.workspace.keepout_radius_m)

@@ -96,4 +96,5 @@ def build_video(settings, model, *, mock: bool, perception: Callable[[], object]
         return mock_view_source(settings, model, entry, view, stop, q_at=q_at)
 
     sources = SourceFactory(settings.video, mock=mock, realsense_problem=realsense_problem, mock_view=mock_view)
-    return sources, VideoHub(settings.video, sources)
+    # Raw frames are encoded in a child per camera: the daemon's threads only hand them over.
+    return sources, VideoHub(settings.video, sources, encode_in_child=True)

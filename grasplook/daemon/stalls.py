@@ -58,6 +58,11 @@ class Stall:
             return "vm"
         return "guest"
 
+    def as_event(self) -> dict:
+        """The recording's ``events`` entry (trials/channels.py)."""
+        return {"event": "host_stall", "start_s": round(self.start_s, 6), "duration_s": round(self.duration_s, 6),
+                "kind": self.kind, "steal_s": None if self.steal_s is None else round(self.steal_s, 6)}
+
     def describe(self) -> str:
         steal = "" if self.steal_s is None else f", host steal +{self.steal_s * 1e3:.0f} ms"
         return f"not scheduled for {self.duration_s * 1e3:.0f} ms ({self.kind}{steal})"
@@ -87,7 +92,7 @@ class StallMonitor:
         self._clock = clock
         self._cpu_clock = cpu_clock
         self._steal = steal
-        self._on_stall = on_stall
+        self.on_stall = on_stall  # called with each Stall, from the thread that found it
         self._lock = threading.Lock()
         self._last_s = clock()
         self._last_cpu_s = cpu_clock()
@@ -121,8 +126,8 @@ class StallMonitor:
                 self._steal_at = (now, self._steal())
             if now > self._last_s:
                 self._last_s, self._last_cpu_s = now, cpu
-        if stall is not None and self._on_stall is not None:
-            self._on_stall(stall)
+        if stall is not None and self.on_stall is not None:
+            self.on_stall(stall)
         return stall
 
     def _note(self, stall: Stall) -> None:

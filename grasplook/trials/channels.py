@@ -113,7 +113,7 @@ SCHEMAS: dict[str, dict] = {
                 "type": "string",
                 "enum": [
                     "engage", "disengage", "scale", "locks", "mode", "stop",
-                    "trial_labels", "trial_start", "trial_stop", "trial_outcome", "note",
+                    "trial_labels", "trial_start", "trial_stop", "trial_outcome", "note", "host_stall",
                 ],
             },
             "value": {"description": "scale value, locks list, mode name"},
@@ -126,6 +126,11 @@ SCHEMAS: dict[str, dict] = {
             "target_class": {"type": ["string", "null"]},
             "outcome": {"type": "string", "enum": ["success", "fail", "abort"]},
             "note": {"type": "string"},
+            "start_s": {"type": "number", "description": "host_stall: monotonic time the daemon last ran before it, s"},
+            "duration_s": {"type": "number", "description": "host_stall: how long the daemon was not scheduled, s"},
+            "kind": {"type": "string", "enum": ["vm", "guest"], "description": "host_stall: the host's steal time "
+                     "accounts for it (vm), or not (guest: frozen or not scheduled here)"},
+            "steal_s": {"type": ["number", "null"], "description": "host_stall: host steal time over it, per CPU, s"},
         },
         ["event"],
         "Teleoperation and trial events.",

@@ -31,13 +31,14 @@ MakeSource = Callable[[VideoSettings, threading.Event], VideoSource]
 
 class VideoHub:
     def __init__(self, entries: tuple[VideoSettings, ...] | list[VideoSettings], make_source: MakeSource, *,
-                 stall_s: float = 2.0) -> None:
+                 stall_s: float = 2.0, encode_in_child: bool = False) -> None:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._broadcast: Callable[[int, bytes], None] | None = None
         self._wanted: Callable[[int], bool] = lambda index: False
         self._record: Record | None = None
         self.workers = [CameraWorker(i, entry, functools.partial(make_source, entry), publish=self._publish,
-                                     wanted=self._is_wanted, record=self._write_record, stall_s=stall_s)
+                                     wanted=self._is_wanted, record=self._write_record, stall_s=stall_s,
+                                     encode_in_child=encode_in_child)
                         for i, entry in enumerate(entries)]
 
     @property

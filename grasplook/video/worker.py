@@ -6,11 +6,13 @@ nice +10 beside CPU hogs it was preempted while holding it — 23 of 30 000 cont
 answered more than 10 ms late, up to 23 ms, with the camera streaming (none with video off;
 docs/benchmarks.md, "Control cycle under load")::
 
-    open source ──► read (want?) ──► JPEG (passed through, or encoded here) ──► publish(index, frame)
+    open source ──► read (want?) ──► JPEG (passed through, or encoded in a child) ──► publish(index, frame)
         ▲                                                                   └─► record(...) at record_rate_hz
         └── VideoSourceError / no frame for stall_s: available=false + reason, wait (0.5 s doubling to 10 s)
 
 Nothing is decoded or encoded while no client wants the camera and no recording is due.
+Raw frames are encoded in a child process of the camera's own (encoder.py; `encode_in_child`,
+on in the daemon), so the work per frame on this thread is a hand-over, short and bounded.
 A failing camera only ever affects its own thread: the others and the control loop go on.
 """
 
@@ -24,6 +26,7 @@ import threading
 import time
 from typing import Callable
 
+from grasplook.video.encoder import EncoderProcess
 from grasplook.video.errors import VideoSourceError
 from grasplook.video.header import FrameHeader, encode_frame
 from grasplook.video.jpeg import encode_jpeg, shrunk_size
@@ -67,8 +70,11 @@ def compressed_image(camera_id: str, t_s: float, jpeg: bytes) -> dict:
 class CameraWorker:
     def __init__(self, index: int, settings: VideoSettings, make_source: SourceFactory, *, publish: Publish,
                  wanted: Callable[[int], bool], record: Record | None = None, stall_s: float = STALL_S,
-                 backoff_initial_s: float = BACKOFF_INITIAL_S, backoff_max_s: float = BACKOFF_MAX_S) -> None:
+                 backoff_initial_s: float = BACKOFF_INITIAL_S, backoff_max_s: float = BACKOFF_MAX_S,
+                 encode_in_child: bool = False) -> None:
         self.index = index
+        self.encode_in_child = encode_in_child
+        self._encoder: EncoderProcess | None = None  # started with the first raw frame
         self.settings = settings
         self.make_source = make_source
         self.publish = publish
@@ -152,6 +158,7 @@ class CameraWorker:
                         source.close()
                     except Exception:  # noqa: BLE001 — the device is already failing
                         log.debug("camera %s: close failed", self.settings.id, exc_info=True)
+                self._close_encoder()
             if self._stop.is_set():
                 break
             if self.available:
@@ -195,8 +202,8 @@ class CameraWorker:
                 continue
             jpeg = capture.jpeg
             if jpeg is None and capture.image is not None:
-                jpeg = encode_jpeg(capture.image, quality=s.jpeg_quality, max_width_px=s.max_width_px or None,
-                                   rgb=capture.rgb)
+                jpeg = self._encode(capture.image, quality=s.jpeg_quality, max_width_px=s.max_width_px or None,
+                                    rgb=capture.rgb)
             if jpeg is None:  # neither JPEG nor image: nothing to send (checked above; for the type checker)
                 continue
             self.last_capture_s = capture.t_monotonic_s
@@ -211,3 +218,15 @@ class CameraWorker:
                 t_s = capture.t_monotonic_s
                 self.record(f"video/{s.id}", t_s, compressed_image(s.id, t_s, jpeg))
                 self.recorded += 1
+
+    def _encode(self, image, **kwargs) -> bytes:
+        if not self.encode_in_child:
+            return encode_jpeg(image, **kwargs)
+        if self._encoder is None:
+            self._encoder = EncoderProcess(f"grasplook-jpeg-{self.settings.id}")
+        return self._encoder.encode(image, **kwargs)
+
+    def _close_encoder(self) -> None:
+        encoder, self._encoder = self._encoder, None
+        if encoder is not None:
+            encoder.close()

@@ -116,12 +116,26 @@ const LIMIT_TEXT = {
   workspace: "target outside the workspace",
   speed: "catching up (speed limit)",
 };
+// Why the arm stopped when the operator did not let go (docs/protocol.md, hold_reason).
+const HOLD_TEXT = {
+  host_stall: "this machine was paused by its host (a VM on shared CPUs) — the arm was stopped",
+  haptic_stale: "no input from the haptic device",
+  source_change: "another haptic sender took over",
+  robot_disconnected: "robot link down",
+  robot_safety_stop: "robot safety stop",
+  program_not_ready: "robot program not running",
+  stop_command: "stopped from the twin",
+};
 function renderFollowBanner(teleop) {
   const banner = $("follow-banner");
-  const visible = Boolean(teleop.engaged) && teleop.following === false;
+  const held = !teleop.engaged && HOLD_TEXT[teleop.hold_reason];
+  const visible = (Boolean(teleop.engaged) && teleop.following === false) || Boolean(held);
   banner.hidden = !visible;
-  banner.dataset.limit = visible ? String(teleop.limit || "") : "";
-  if (visible) {
+  banner.dataset.limit = visible && !held ? String(teleop.limit || "") : "";
+  banner.dataset.hold = held ? String(teleop.hold_reason) : "";
+  if (held) {
+    banner.textContent = `Disengaged: ${held} · release and press the engage button to continue`;
+  } else if (visible) {
     const why = LIMIT_TEXT[teleop.limit] || teleop.limit || "not following";
     const cm = ((teleop.following_error_m || 0) * 100).toFixed(1);
     banner.textContent = `Arm not following: ${why} · ${cm} cm from your target`;

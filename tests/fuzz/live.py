@@ -40,6 +40,7 @@ EPHEMERAL = {
     # The probe sends two frames per example, faster than an operator would: lift the command rate
     # limit to its maximum so most frames reach the parser (rate_limited replies are still checked).
     "GRASPLOOK_TWIN__COMMAND_RATE_HZ": "1000", "GRASPLOOK_MOCK__CAMERA": "false",
+    "GRASPLOOK_MOCK__DEVICES_PROCESS": "false",  # the probe reads the mock robot's history
 }
 if "recording" in Settings.model_fields:
     EPHEMERAL["GRASPLOOK_RECORDING__ENABLED"] = "false"

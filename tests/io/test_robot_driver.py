@@ -63,6 +63,21 @@ async def until_ready(driver, timeout_s: float = 2.0) -> None:
     await until(lambda: driver.ready and driver.state.program_state != ProgramState.HALTED, timeout_s)
 
 
+async def ramp_and_arrive(driver, mock, joint: int, delta_rad: float, speed_rad_s: float, tries: int = 5) -> list:
+    """Ramp one joint by delta_rad and wait until the arm is there. A heartbeat gap (a loaded
+    machine, a host stall) halts the program and stops the arm short; the driver re-arms it,
+    and the ramp goes on from where the arm stopped, as the control loop would."""
+    goal = driver.state.q_rad[joint] + delta_rad
+    for _ in range(tries):
+        target = await ramp(driver, joint, goal - driver.state.q_rad[joint], speed_rad_s)
+        try:
+            await until(lambda target=target: abs(mock.arm.q_rad[joint] - target[joint]) < 1e-3, 1.5)
+            return target
+        except AssertionError:
+            assert driver.state.program_state in (ProgramState.HALTED, ProgramState.READY), mock.event_kinds()[-5:]
+    raise AssertionError(f"joint {joint} did not reach its target in {tries} ramps")
+
+
 @pytest.fixture
 async def driver(mock):
     states, connection = [], []
@@ -172,8 +187,7 @@ async def test_mock_restarted_driver_reconnects_within_one_second(driver, mock):
     elapsed = await until(lambda: driver.ready and len(driver.test_states) > n + 10, 5.0)
     assert elapsed < driver.backoff_max_s + 2.0, f"resumed after {elapsed:.3f} s"
     assert driver.connects == 2
-    q = await ramp(driver, 1, 0.1, 1.0)
-    await until(lambda: abs(mock.arm.q_rad[1] - q[1]) < 1e-3, 2.0)
+    await ramp_and_arrive(driver, mock, 1, 0.1, 1.0)
     assert mock.event_kinds().count("program_started") == 1   # our program kept running throughout
 
 
@@ -209,8 +223,7 @@ async def test_in_use_inputs_raise_and_upper_registers_work(mock):
     task = asyncio.create_task(d24.run())
     try:
         await until(lambda: d24.ready, 3.0)
-        q = await ramp(d24, 0, -0.2, 1.0)
-        await until(lambda: abs(mock.arm.q_rad[0] - q[0]) < 1e-3, 2.0)
+        q = await ramp_and_arrive(d24, mock, 0, -0.2, 1.0)
         assert mock.arm.input_double[24] == q[0]
     finally:
         task.cancel()

@@ -86,7 +86,9 @@ def _split(address: str):
 @contextlib.asynccontextmanager
 async def running_harness(tmp_path, **env):
     """The daemon in-process with the mocks; `env`: extra GRASPLOOK_* settings."""
-    settings = load_settings(None, environ={**EPHEMERAL, "GRASPLOOK_RECORDING__DIRECTORY": str(tmp_path), **env})
+    # The mocks in the test's own loop: the tests reach into the mock robot to make faults.
+    settings = load_settings(None, environ={**EPHEMERAL, "GRASPLOOK_RECORDING__DIRECTORY": str(tmp_path),
+                                            "GRASPLOOK_MOCK__DEVICES_PROCESS": "false", **env})
     app = Application(settings, mock=True)
     endpoints = await app.start()
     h = Harness(app, endpoints)

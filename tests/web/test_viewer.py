@@ -150,3 +150,12 @@ def test_viewer_says_when_the_arm_is_not_following(browser, screenshot):
         twin.app.teleop_override = {}
         wait_for(browser, "document.getElementById('follow-banner').hidden")
         wait_for(browser, f"{marker}.material.color.getHex() === 0x22cc55")
+
+        # a disengage the operator did not ask for says why, and what to do
+        twin.app.teleop_override = {"engaged": False, "hold_reason": "host_stall", "target": None}
+        text = wait_for(browser, "document.getElementById('follow-banner').dataset.hold === 'host_stall' && "
+                                 "document.getElementById('follow-banner').textContent")
+        assert text.startswith("Disengaged: this machine was paused by its host") and "release and press" in text
+        screenshot("viewer-host-stall")
+        twin.app.teleop_override = {"engaged": False, "hold_reason": "released", "target": None}
+        wait_for(browser, "document.getElementById('follow-banner').hidden")

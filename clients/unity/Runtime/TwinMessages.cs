@@ -126,6 +126,26 @@ namespace GraspLook.Twin
         [JsonProperty("limit")] public string Limit;
         [JsonProperty("following_error_m")] public double FollowingErrorM;  // target to commanded tool, m
         [JsonProperty("force")] public ForceTwin Force;        // null from servers without force feedback
+
+        /// <summary>The operator's banner after a disengage they did not ask for (docs/protocol.md,
+        /// hold_reason), or null while engaged or after their own release.</summary>
+        public string DisengageMessage()
+        {
+            if (Engaged) return null;
+            string why;
+            switch (HoldReason)
+            {
+                case "host_stall": why = "this machine was paused by its host (a VM on shared CPUs) - the arm was stopped"; break;
+                case "haptic_stale": why = "no input from the haptic device"; break;
+                case "source_change": why = "another haptic sender took over"; break;
+                case "robot_disconnected": why = "robot link down"; break;
+                case "robot_safety_stop": why = "robot safety stop"; break;
+                case "program_not_ready": why = "robot program not running"; break;
+                case "stop_command": why = "stopped from the twin"; break;
+                default: return null;
+            }
+            return "Disengaged: " + why + " - release and press the engage button to continue";
+        }
     }
 
     [TwinSchema("ForceTwin")]

@@ -2,8 +2,9 @@
 
 One worker thread (a single-thread pool) loops: read the newest frame (the source drops
 stale ones), detect, measure depth per detection, transform camera -> base with the arm
-pose *at the frame's timestamp*, and hand the observations back to the event loop, where the
-tracker folds them in. ``objects(now_s)`` and ``status`` are cheap and read on the loop.
+pose *at the frame's timestamp* (locate.py; in the detector's child process by default),
+and hand the observations back to the event loop, where the tracker folds them in.
+``objects(now_s)`` and ``status`` are cheap and read on the loop.
 
 A failing step (camera unplugged, CUDA error, ...) closes the source and restarts it with
 exponential backoff; a missing or malformed weights file turns perception off (it will not
@@ -24,9 +25,9 @@ import numpy as np
 
 from grasplook.vision.errors import WeightsError
 from grasplook.vision.frames import FrameSource, RGBDFrame
-from grasplook.vision.runtime.centering import CenteringParams, measure
+from grasplook.vision.runtime.centering import CenteringParams
 from grasplook.vision.runtime.filters import make_filter
-from grasplook.vision.runtime.handeye import transform_points
+from grasplook.vision.runtime.locate import locate
 from grasplook.vision.runtime.tracking import Observation, Tracker, View
 
 log = logging.getLogger(__name__)
@@ -265,36 +266,24 @@ class PerceptionService:
         return result
 
     def process_frame(self, frame: RGBDFrame) -> FrameResult:
-        """Detect and locate everything in one frame (worker thread; also used by benchmarks)."""
+        """Detect and locate everything in one frame (worker thread; also used by benchmarks).
+
+        A detector in a child process (``detect_and_locate``) does both there: the frame's
+        depth work never runs in the daemon's interpreter."""
         s = self.settings
+        cam2base = self.cam2base_for(frame)
+        view = None if cam2base is None else View(cam2base, frame.intrinsics, s.depth_min_m, s.depth_max_m)
+        if cam2base is not None and hasattr(self._detector, "detect_and_locate"):
+            n, obs, inference_s, centering_s = self._detector.detect_and_locate(frame, cam2base)
+            return FrameResult(frame.timestamp_s, tuple(obs), n, inference_s, centering_s, view=view)
         t0 = time.perf_counter()
         detections = self._detector.detect(frame)
         t1 = time.perf_counter()
-        cam2base = self.cam2base_for(frame)
         if cam2base is None:
             return FrameResult(frame.timestamp_s, (), len(detections), t1 - t0, 0.0, no_pose=True)
-        obs = []
-        for det in detections:
-            m = measure(frame.depth, frame.depth_scale_m, frame.intrinsics, det.box, det.mask_roi,
-                        self.centering, cam2base)
-            distance = s.distance_method
-            p_cam = m.point_cam(frame.intrinsics, distance, s.center_pixel)
-            if p_cam is None:  # fall back to the other distance / the box centre
-                p_cam = m.point_cam(frame.intrinsics, "bbox" if distance == "mask" else "mask", "box")
-            if p_cam is None:
-                continue
-            p_base = transform_points(cam2base, p_cam)
-            if s.markers.enabled and det.class_name == s.markers.class_name:
-                from grasplook.vision.runtime.markers import apply_correction, locate_markers
-
-                r = locate_markers(frame.colour, frame.depth, frame.depth_scale_m, frame.intrinsics, det.box,
-                                   cam2base, s.markers, s.depth_min_m, s.depth_max_m)
-                p_base = np.asarray(apply_correction(p_base, r))
-            obs.append(Observation(det.class_name, det.score, (float(p_base[0]), float(p_base[1]), float(p_base[2])),
-                                   m.distance_bbox_m, m.distance_mask_m, frame.timestamp_s))
-        t2 = time.perf_counter()
-        view = View(cam2base, frame.intrinsics, s.depth_min_m, s.depth_max_m)
-        return FrameResult(frame.timestamp_s, tuple(obs), len(detections), t1 - t0, t2 - t1, view=view)
+        obs = locate(detections, frame, cam2base, s, self.centering)
+        return FrameResult(frame.timestamp_s, tuple(obs), len(detections), t1 - t0, time.perf_counter() - t1,
+                           view=view)
 
     def cam2base_for(self, frame: RGBDFrame) -> np.ndarray | None:
         """Camera pose at the frame's capture time: ``pose_at(t) @ cam2flange``, else the frame's own."""
