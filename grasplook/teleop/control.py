@@ -47,9 +47,11 @@ from grasplook.teleop.outcome import FOLLOW_TOL_M, IDLE, ControlOutcome
 
 _MOTION_SAFETY_MODES = (SafetyMode.NORMAL, SafetyMode.REDUCED)  # the arm may move in these
 # Faults a host stall causes on its own: the servo program's watchdog halts it when the
-# daemon's heartbeats stop, for up to STALL_AFTERMATH_S after the daemon runs again.
+# daemon's heartbeats stop for its watchdog time (a stall at least `stall_fault_min_s` long),
+# and the daemon sees the halt in the first state packages after it runs again: within
+# STALL_AFTERMATH_S of the stall's end. A fault later than that is the robot's.
 _STALL_FAULTS = ("program_not_ready",)
-STALL_AFTERMATH_S = 0.5
+STALL_AFTERMATH_S = 0.25
 _ERROR_COUNTERS = {"velocity": "ik_velocity", "unreachable": "ik_unreachable", "joint_limit": "ik_joint_limit",
                    "singular": "singular_zone"}
 
@@ -86,7 +88,8 @@ class ControlLoop:
                  on_target: Callable[[float, tuple, tuple], None] | None = None,
                  on_outcome: Callable[[ControlOutcome], None] | None = None,
                  clock: Callable[[], float] | None = None,
-                 stall_between: Callable[[float, float], object | None] | None = None) -> None:
+                 stall_between: Callable[[float, float], object | None] | None = None,
+                 stall_fault_min_s: float = 0.05) -> None:
         self.tracker = tracker
         self.mapper = mapper
         self.stepper = stepper
@@ -106,6 +109,7 @@ class ControlLoop:
         # (t0, t1) → the host stall that overlapped that time, if any (daemon/stalls.py): a
         # disengage it caused is named host_stall, not blamed on the operator or the robot.
         self._stall_between = stall_between
+        self._stall_fault_min_s = stall_fault_min_s  # a stall this long can trip the program's watchdog
         self.engaged = False
         self.hold_reason: str | None = "not_engaged"
         self.last_disengage: str | None = None  # why the newest disengage happened
@@ -172,7 +176,7 @@ class ControlLoop:
         pressed = bool(packet.buttons & BUTTON_ENGAGE)
         if self.engaged:
             if fault is not None:
-                self._disengage(self._unless_stall(fault, now_s - STALL_AFTERMATH_S, now_s)
+                self._disengage(self._unless_stall(fault, now_s - STALL_AFTERMATH_S, now_s, self._stall_fault_min_s)
                                 if fault in _STALL_FAULTS else fault, now_s)
                 return
             if sample.source != self._source:
@@ -191,7 +195,9 @@ class ControlLoop:
             self.hold_reason = fault or "not_engaged"
             return
         if fault is not None:
-            self.hold_reason = fault
+            # the servo program a host stall halted is re-arming: still the stall's doing
+            if not (self.hold_reason == "host_stall" and fault in _STALL_FAULTS):
+                self.hold_reason = fault
             self._armed = False  # pressed during a fault: a new press is needed once it clears
             return
         if self._armed and self.software_enabled:
@@ -226,13 +232,14 @@ class ControlLoop:
         log.info("engaged (source %s, scale %d, locks %s)", sample.source, self.mapper.scale, list(self.mapper.locks))
         self._emit(now_s, "engage", sample.source)
 
-    def _unless_stall(self, reason: str, t0_s: float, t1_s: float) -> str:
-        """``host_stall`` when the process was not scheduled in (t0_s, t1_s]: the stale input or
-        the halted program is the stall's doing, not the operator's or the robot's."""
+    def _unless_stall(self, reason: str, t0_s: float, t1_s: float, min_s: float = 0.0) -> str:
+        """``host_stall`` when the process was not scheduled in (t0_s, t1_s], for at least
+        *min_s*: the stale input or the halted program is the stall's doing, not the
+        operator's or the robot's."""
         if self._stall_between is None:
             return reason
         stall = self._stall_between(t0_s, t1_s)
-        if stall is None:
+        if stall is None or getattr(stall, "duration_s", min_s) < min_s:
             return reason
         self.counters["host_stall"] += 1
         log.info("%s after a host stall (%s)", reason, getattr(stall, "describe", lambda: "")())

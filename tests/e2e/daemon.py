@@ -64,6 +64,11 @@ class Daemon:
         with urllib.request.urlopen(self.endpoints["health_url"], timeout=10) as response:
             return json.loads(response.read())
 
+    def metrics(self) -> str:
+        url = self.endpoints["health_url"].removesuffix("health") + "metrics"
+        with urllib.request.urlopen(url, timeout=10) as response:
+            return response.read().decode()
+
     def host_stall_s(self) -> float:
         """Time the daemon has spent in host stalls so far (/health), s."""
         return self.health()["host_stalls"]["total_ms"] / 1000.0

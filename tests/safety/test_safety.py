@@ -61,6 +61,7 @@ async def test_twin_stop_halts_within_a_cycle_regardless_of_engage(harness):
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, -0.02 * u), 2.0))
     await asyncio.sleep(0.5)
     await harness.engaged_again()
+    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
     async with connect(harness.endpoints.twin_url) as ws:
         await ws.recv()
         await ws.send(json.dumps({"type": "command", "command": "stop", "id": 1}))
@@ -88,6 +89,7 @@ async def test_link_stall_watchdog_halts_the_arm(harness):
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 2.0))
     await asyncio.sleep(0.5)
     await harness.engaged_again()
+    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
     harness.mock_robot.set_streaming(False)  # no state packages → no heartbeats from the driver
     # the program's own watchdog: it reports, then stopj brings every joint to rest (a program
     # that only stopped calling servoj would creep on toward its last target)
@@ -109,6 +111,7 @@ async def test_link_drop_reconnects_and_waits_for_reengage(harness):
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 2.0))
     await asyncio.sleep(0.5)
     await harness.engaged_again()
+    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
     harness.mock_robot.drop_connections()
     await harness.wait_for(lambda: not harness.app.control.engaged, 1.0, "disengage")
     assert harness.app.control.hold_reason == "robot_disconnected"
@@ -125,6 +128,7 @@ async def test_protective_stop_disengages_and_is_reported(harness):
     await harness.release()
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 1.5))
     await asyncio.sleep(0.4)
+    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
     harness.mock_robot.protective_stop("test")
     state = await twin_state(harness.endpoints.twin_url, lambda m: m["robot"]["safety"] == "PROTECTIVE_STOP")
     assert state["teleop"]["engaged"] is False

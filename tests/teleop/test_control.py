@@ -118,16 +118,29 @@ def test_follows_only_while_engaged_and_lands_on_the_mapped_target():
     assert [e.kind for e in events] == ["engage", "disengage"]
 
 
+@dataclass
+class Window:
+    start_s: float
+    end_s: float
+
+    @property
+    def duration_s(self):
+        return self.end_s - self.start_s
+
+
 class Stalls:
-    """Stand-in for daemon/stalls.py: host stalls as (start_s, end_s) windows."""
+    """Stand-in for daemon/stalls.py's stall_between: host stalls as windows."""
 
     def __init__(self):
         self.windows = []
         self.asked = []
 
+    def add(self, start_s, end_s):
+        self.windows.append(Window(start_s, end_s))
+
     def __call__(self, t0_s, t1_s):
         self.asked.append((t0_s, t1_s))
-        return next((w for w in self.windows if w[1] > t0_s and w[0] <= t1_s), None)
+        return next((w for w in self.windows if w.end_s > t0_s and w.start_s <= t1_s), None)
 
 
 def test_input_stale_because_of_a_host_stall_is_named_host_stall_and_still_needs_a_new_press():
@@ -135,7 +148,7 @@ def test_input_stale_because_of_a_host_stall_is_named_host_stall_and_still_needs
     loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
     op = Operator(loop, tracker)
     op.engage()
-    stalls.windows.append((op.t + 0.001, op.t + 0.15))  # the daemon and the sender frozen together
+    stalls.add(op.t + 0.001, op.t + 0.15)  # the daemon and the sender frozen together
     loop.step(op.t + 0.15)
     assert not loop.engaged and loop.hold_reason == "host_stall" and robot.holds == 1
     assert stalls.asked[-1] == (pytest.approx(op.t), pytest.approx(op.t + 0.15))
@@ -150,7 +163,7 @@ def test_input_stale_because_of_a_host_stall_is_named_host_stall_and_still_needs
 
 def test_stale_input_without_a_stall_is_still_the_operators():
     stalls = Stalls()
-    stalls.windows.append((0.0, 50.0))  # long before this operator's packets
+    stalls.add(0.0, 50.0)  # long before this operator's packets
     loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
     op = Operator(loop, tracker)
     op.engage()
@@ -163,10 +176,27 @@ def test_the_servo_program_halted_just_after_a_host_stall_is_named_host_stall():
     loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
     op = Operator(loop, tracker)
     op.engage()
-    stalls.windows.append((op.t, op.t + 0.06))  # shorter than stale_s: the watchdog tripped, the input did not
+    stalls.add(op.t, op.t + 0.06)  # shorter than stale_s: the watchdog tripped, the input did not
     robot.state = replace(robot.state, program_ready=False)
     op.send(cycle=False)
     assert loop.hold_reason == "host_stall" and not loop.engaged
+    op.send()  # the button still held while the program re-arms: still the stall's doing
+    assert loop.hold_reason == "host_stall"
+    robot.state = replace(robot.state, program_ready=True)
+    op.send()
+    assert not loop.engaged  # re-armed, the button held all along: no motion until release + press
+    op.engage()
+
+
+def test_a_stall_too_short_to_trip_the_watchdog_does_not_take_the_blame():
+    stalls = Stalls()
+    loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
+    op = Operator(loop, tracker)
+    op.engage()
+    stalls.add(op.t, op.t + 0.02)
+    robot.state = replace(robot.state, program_ready=False)
+    op.send(cycle=False)
+    assert loop.hold_reason == "program_not_ready"
 
 
 def test_a_robot_fault_long_after_a_stall_keeps_its_name():
@@ -174,7 +204,7 @@ def test_a_robot_fault_long_after_a_stall_keeps_its_name():
     loop, robot, tracker, events, _ = make_loop(stall_between=stalls)
     op = Operator(loop, tracker)
     op.engage()
-    stalls.windows.append((op.t - 5.0, op.t - 4.9))
+    stalls.add(op.t - 5.0, op.t - 4.9)
     robot.state = replace(robot.state, program_ready=False)
     op.send(cycle=False)
     assert loop.hold_reason == "program_not_ready"
