@@ -40,6 +40,7 @@ import numpy as np
 from grasplook import __version__, aio, realtime
 from grasplook.config import Settings
 from grasplook.daemon import service
+from grasplook.daemon.cpu_use import CpuUse
 from grasplook.daemon.endpoints import Endpoints
 from grasplook.daemon.metrics import make_registry, render
 from grasplook.daemon.stalls import StallMonitor
@@ -165,7 +166,7 @@ class Application:
             trials=self.trials, tracker=self.tracker, tap=self.tap, supervisor=self.supervisor,
             twin_clients=lambda: len(self.twin.clients), started_s=self.started_s,
             realtime=lambda: realtime.status(self.scheduling, self.gc_pauses), video=self.video,
-            host_stalls=self.stalls.status)
+            host_stalls=self.stalls.status, processes=CpuUse().status)
         commands = CommandDispatcher(control=self.control, mapper=self.mapper, trials=self.trials,
                                      record_event=self.tap.event, unlock_protective_stop=self._unlock_protective_stop,
                                      resend_program=self.robot.resend_program)

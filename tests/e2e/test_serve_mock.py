@@ -121,4 +121,11 @@ async def test_health_and_metrics(daemon):
         data = await asyncio.wait_for(reader.read(1 << 20), 5)
         writer.close()
         assert b"200 OK" in data and needle in data, data[:500]
+    health = daemon.health()
+    # the mock robot and gripper run in a child of their own; each process's CPU use is listed
+    processes = health["processes"]
+    assert processes["daemon"]["pid"] == daemon.process.pid and processes["children"], processes
+    assert all(c["cpu_percent"] >= 0 for c in processes["children"])
+    assert set(health["host_stalls"]) >= {"count", "total_ms", "longest_ms", "by_kind", "last"}
+    assert "grasplook_host_stall_seconds_total" in daemon.metrics()
     assert daemon.terminate() == 0
