@@ -122,6 +122,9 @@ def main() -> None:
         "host_stalls": len(stalls), "host_stall_ms": round(sum(b - a for a, b in stalls) * 1e3, 1),
         "max_gap_outside_stalls_ms": round(max(outside) * 1e3, 2) if outside else None,
         "gaps_over_20ms_outside_stalls": sum(1 for g in outside if g > 0.020),
+        "gaps_over_20ms_outside_stalls_at": [(round(a[0] - lo, 2), round((b[0] - a[0]) * 1e3, 1))
+                                             for a, b in arrival_pairs
+                                             if b[0] - a[0] > 0.020 and not in_stall(a[0], b[0])],
         "halts": len(halts), "halts_outside_stalls": len(halts_outside),
         "processes": after.get("processes"),
         "events": dict(events), "disengage_reasons": dict(reasons), "perception_frames": frames,

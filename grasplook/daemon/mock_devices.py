@@ -54,6 +54,12 @@ def _serve_devices(conn, settings_json: str) -> None:
     logs.configure(settings.logging.level, settings.logging.format)
 
     async def main() -> None:
+        if settings.daemon.realtime_priority:
+            from grasplook.realtime import raise_priority
+
+            # A controller is a real-time system: its network side under SCHED_FIFO too, or
+            # ordinary programs beside it delay its packages by tens of milliseconds.
+            raise_priority(settings.daemon.realtime_priority)
         try:
             mocks, ports = await _start_inline(settings, get_model(settings.robot.model))
         except Exception as exc:  # noqa: BLE001 — handed to the parent, which raises it

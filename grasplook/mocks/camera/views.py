@@ -152,7 +152,7 @@ class MockViewSource(VideoSource):
         if self._child is None:
             width, height = self.size or (MOCK_MAX_WIDTH_PX, MOCK_MAX_WIDTH_PX * 9 // 16)
             child = ChildWorker(_serve, (self.view, width, height, self.jpeg_quality, self.label),
-                                f"grasplook-{self.view}")
+                                f"grasplook-view-{self.view}")
             self._child = child
             try:
                 if child.receive(self.start_timeout_s) != "ready":

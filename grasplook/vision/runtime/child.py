@@ -21,11 +21,24 @@ def lower_priority() -> str:
     return lowest_priority()
 
 
-def _child_main(target, conn, *args) -> None:
+def set_process_name(name: str) -> None:
+    """The name `ps`, `top` and `/health` `processes` show (Linux: the 15-character comm);
+    "grasplook-" is shortened to "gl-". Nothing elsewhere."""
+    short = name.replace("grasplook-", "gl-", 1).encode()[:15]
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(15, ctypes.c_char_p(short), 0, 0, 0)  # PR_SET_NAME
+    except (OSError, AttributeError):
+        pass
+
+
+def _child_main(target, conn, name, *args) -> None:
     """The child's entry: Ctrl-C in a terminal reaches the whole process group, but only the
     parent decides when a child ends (it closes the pipe), so the child ignores SIGINT rather
     than dying mid-frame with a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    set_process_name(name)
     target(conn, *args)
 
 
@@ -39,7 +52,8 @@ class ChildWorker:
     def __init__(self, target, args: tuple, name: str) -> None:
         context = spawn_context()
         self._conn, child = context.Pipe()
-        self._process = context.Process(target=_child_main, args=(target, child, *args), name=name, daemon=True)
+        self._process = context.Process(target=_child_main, args=(target, child, name, *args), name=name,
+                                        daemon=True)
         self._process.start()
         child.close()
         self._lock = threading.Lock()
