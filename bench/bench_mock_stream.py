@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -33,6 +34,36 @@ sys.path.insert(0, str(ROOT))
 
 from bench.bench_cycle import HOG, cpu_times, load_average, steal_percent, wait_for  # noqa: E402
 from grasplook.trials.reader import read_recording  # noqa: E402
+
+
+class StealSampler(threading.Thread):
+    """The host's steal time (/proc/stat, all CPUs, clock ticks) every 5 ms from a SCHED_FIFO
+    thread of this process: which stretches of the run the host took a virtual CPU from us,
+    whole or in part (a stall of one vCPU leaves the daemon's other threads running, so the
+    daemon's own monitor, which looks for the whole process stopped, does not count it)."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True, name="steal-sampler")
+        self.samples: list[tuple[float, int]] = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        except OSError:
+            pass
+        while not self.stop.wait(0.005):
+            steal = cpu_times()[7]
+            if not self.samples or steal != self.samples[-1][1]:
+                self.samples.append((time.monotonic(), steal))
+
+    def steal_ms(self, t0: float, t1: float) -> float:
+        """Steal that accrued from just before t0 to just after t1 (10 ms ticks: ±10 ms), ms per CPU."""
+        before = [v for t, v in self.samples if t <= t0 - 0.010]
+        after = [v for t, v in self.samples if t <= t1 + 0.015]
+        if not before or not after:
+            return 0.0
+        return (after[-1] - before[-1]) * 1000.0 / os.sysconf("SC_CLK_TCK") / (os.cpu_count() or 1)
 
 
 def health(url: str) -> dict:
@@ -76,11 +107,14 @@ def main() -> None:
                                         endpoints["twin_url"], str(args.video_clients), str(args.seconds + 5)],
                                        stdout=subprocess.DEVNULL, cwd=ROOT)
         hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
+        steal = StealSampler()
+        steal.start()
         before = health(url)
         stat0, load0 = cpu_times(), load_average()
         started = time.monotonic()
         time.sleep(args.seconds)
         stat1, load1 = cpu_times(), load_average()
+        steal.stop.set()
         after = health(url)
     finally:
         helpers = hogs + [p for p in (haptic, viewers) if p is not None]
@@ -122,7 +156,9 @@ def main() -> None:
         "host_stalls": len(stalls), "host_stall_ms": round(sum(b - a for a, b in stalls) * 1e3, 1),
         "max_gap_outside_stalls_ms": round(max(outside) * 1e3, 2) if outside else None,
         "gaps_over_20ms_outside_stalls": sum(1 for g in outside if g > 0.020),
-        "gaps_over_20ms_outside_stalls_at": [(round(a[0] - lo, 2), round((b[0] - a[0]) * 1e3, 1))
+        # each: (s into the run, gap ms, host steal over it ms per CPU)
+        "gaps_over_20ms_outside_stalls_at": [(round(a[0] - lo, 2), round((b[0] - a[0]) * 1e3, 1),
+                                              round(steal.steal_ms(a[0], b[0]), 1))
                                              for a, b in arrival_pairs
                                              if b[0] - a[0] > 0.020 and not in_stall(a[0], b[0])],
         "halts": len(halts), "halts_outside_stalls": len(halts_outside),
