@@ -66,9 +66,18 @@ def _serve_devices(conn, settings_json: str) -> None:
             conn.send(("error", exc))
             return
         conn.send(("ready", ports))
+        # The daemon's collector discipline here too: the mock controller keeps a minute of
+        # joint history, and Python's own full collections of it held the GIL for ~20 ms.
+        from grasplook import realtime
+
+        realtime.settle_heap()
+        collector = realtime.LoopCollector.from_settings(settings.daemon)
+        collecting = asyncio.create_task(collector.run()) if collector is not None else None
         try:
             await asyncio.get_running_loop().run_in_executor(None, _wait_for_stop, conn)
         finally:
+            if collecting is not None:
+                collecting.cancel()
             for mock in reversed(mocks):
                 await mock.stop()
 
