@@ -48,7 +48,7 @@ class PerceptionSettings(BaseModel):
     score_threshold: float | None = Field(None, ge=0.0, le=1.0, description="drop detections below this score (None = from the weights file)")
     detections_per_image: int = Field(20, ge=1, description="at most this many detections per frame (the mask head cost grows with it)")
     rpn_post_nms_top_n: int = Field(300, ge=10, description="region proposals kept per frame at test time (torchvision default 1000)")
-    max_rate_hz: float = Field(15.0, gt=0.0, description="process at most this many frames per second")
+    max_rate_hz: float = Field(3.0, gt=0.0, description="process at most this many frames per second (3: above the 2 Hz that stale_s = 0.5 s needs, with margin)")
 
     distance_method: Literal["bbox", "mask"] = Field("mask", description="which distance gives the object position")
     center_pixel: Literal["box", "mask_centroid"] = Field("box", description="object centre pixel: box centre or mask centroid")
