@@ -18,15 +18,10 @@ from grasplook.video.jpeg import encode_jpeg
 
 def _serve(conn) -> None:
     from grasplook.video.worker import lower_thread_priority
+    from grasplook.vision.runtime.child import requests
 
     lower_thread_priority()
-    while True:
-        try:
-            request = conn.recv()
-        except EOFError:
-            return
-        if request is None:
-            return
+    for request in requests(conn):
         image, kwargs = request
         try:
             conn.send(("ok", encode_jpeg(image, **kwargs)))

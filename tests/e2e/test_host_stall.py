@@ -14,18 +14,9 @@ import time
 import pytest
 
 from grasplook.trials.reader import read_recording
-from tests.e2e.daemon import JointWatcher, start_daemon
+from tests.e2e.daemon import JointWatcher
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def daemon(tmp_path):
-    d = start_daemon(tmp_path)
-    yield d
-    if d.process.poll() is None:
-        d.process.kill()
-        d.process.wait()
 
 
 async def wait_until(predicate, timeout_s: float, what: str) -> None:

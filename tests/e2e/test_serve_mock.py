@@ -10,7 +10,7 @@ from websockets.asyncio.client import connect
 
 from grasplook.config import Settings
 from grasplook.kinematics import IKSolver, get_model, tcp2base
-from tests.e2e.daemon import JointWatcher, start_daemon
+from tests.e2e.daemon import JointWatcher
 
 pytestmark = pytest.mark.slow
 
@@ -19,15 +19,6 @@ MODEL = get_model(SETTINGS.robot.model)
 Q_START = SETTINGS.mock.robot_start_q_rad
 TCP2FLANGE = np.eye(4)
 TCP2FLANGE[:3, 3] = SETTINGS.robot.tcp2flange_m
-
-
-@pytest.fixture
-def daemon(tmp_path):
-    d = start_daemon(tmp_path)
-    yield d
-    if d.process.poll() is None:
-        d.process.kill()
-        d.process.wait()
 
 
 async def wait_ready(url: str, timeout_s: float = 15.0) -> None:

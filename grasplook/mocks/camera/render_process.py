@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from grasplook.vision.runtime.child import ChildWorker, lower_priority
+from grasplook.vision.runtime.child import ChildWorker, lower_priority, requests
 
 
 def _serve(conn, scene_args: dict, renderer_args: dict, intrinsics) -> None:
@@ -19,13 +19,7 @@ def _serve(conn, scene_args: dict, renderer_args: dict, intrinsics) -> None:
 
     objects = build_scene(viewpoint_base_m=HOME_CAM2BASE[:3, 3].tolist(), **scene_args)
     renderer = SceneRenderer(objects, intrinsics, **renderer_args)
-    while True:
-        try:
-            cam2base = conn.recv()
-        except EOFError:
-            return
-        if cam2base is None:
-            return
+    for cam2base in requests(conn):
         conn.send(renderer.render(cam2base))
 
 

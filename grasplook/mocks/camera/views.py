@@ -27,7 +27,7 @@ from grasplook.video.errors import VideoSourceError
 from grasplook.video.jpeg import shrunk_size
 from grasplook.video.sources import Capture, Pacer, VideoSource, now_pair
 from grasplook.video.worker import lower_thread_priority
-from grasplook.vision.runtime.child import ChildWorker
+from grasplook.vision.runtime.child import ChildWorker, requests
 
 #: The mock renderer is a CPU ray-caster: views are drawn at most this wide.
 MOCK_MAX_WIDTH_PX = 640
@@ -76,13 +76,7 @@ def _serve(conn, view: str, width: int, height: int, quality: int, label: str) -
     conn.send("ready")
     scale = width / 640.0
     scene_key, scene_bgr = b"", np.zeros((height, width, 3), np.uint8)
-    while True:
-        try:
-            request = conn.recv()
-        except EOFError:
-            return
-        if request is None:
-            return
+    for request in requests(conn):
         cam2base, arm_base_m, t_wall_s = request
         key = np.asarray(cam2base, np.float64).tobytes()
         if key != scene_key:  # the scene is static: ray-cast again only when the camera moved

@@ -42,11 +42,23 @@ def _child_main(target, conn, name, *args) -> None:
     target(conn, *args)
 
 
+def requests(conn):
+    """In the child: each request the parent sends, until it sends None or goes away (EOF)."""
+    while True:
+        try:
+            request = conn.recv()
+        except EOFError:
+            return
+        if request is None:
+            return
+        yield request
+
+
 class ChildWorker:
     """A spawned child answering one request at a time over a pipe.
 
-    `target(conn, *args)` runs in the child: it reads requests with `conn.recv()`, answers
-    each with `conn.send(...)`, and returns on `None` or EOF.
+    `target(conn, *args)` runs in the child: it reads requests (``for request in
+    requests(conn)``), answers each with `conn.send(...)`, and returns on `None` or EOF.
     """
 
     def __init__(self, target, args: tuple, name: str) -> None:

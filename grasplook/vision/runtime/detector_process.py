@@ -22,7 +22,7 @@ import numpy as np
 
 from grasplook.vision.errors import VisionError, WeightsError
 from grasplook.vision.frames import RGBDFrame
-from grasplook.vision.runtime.child import ChildWorker, lower_priority
+from grasplook.vision.runtime.child import ChildWorker, lower_priority, requests
 
 
 @dataclass(frozen=True)
@@ -49,13 +49,7 @@ def _serve(conn, settings) -> None:
         conn.send(("error", type(exc).__name__, str(exc)))
         return
     conn.send(("ready", detector.arch, detector.input_size, detector.score_threshold))
-    while True:
-        try:
-            request = conn.recv()
-        except EOFError:
-            return
-        if request is None:
-            return
+    for request in requests(conn):
         try:
             if isinstance(request, np.ndarray):  # colour only: detections
                 conn.send(("ok", detector.detect(cast("RGBDFrame", _ColourOnly(request)))))
