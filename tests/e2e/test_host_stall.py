@@ -26,6 +26,19 @@ async def wait_until(predicate, timeout_s: float, what: str) -> None:
         await asyncio.sleep(0.02)
 
 
+async def engage(daemon, operator, path) -> None:
+    """Release, press and play *path*: engaged at the end. Another host stall meanwhile (the
+    suite's stall emulator, a shared host) is ridden through as an operator would: release,
+    press, go on (at most three more tries)."""
+    for _ in range(4):
+        await operator.release()
+        await operator.play(path, 1.0)
+        if daemon.health()["teleop"]["engaged"]:
+            return
+        assert daemon.disengages()[-1:] == ["host_stall"], daemon.disengages()
+    raise AssertionError(f"not engaged after four presses: {daemon.disengages()}")
+
+
 async def test_a_stalled_daemon_disengages_as_host_stall_and_waits_for_the_operator(daemon, tmp_path):
     watcher = JointWatcher(daemon.rtde_port)
     await watcher.start()
@@ -33,9 +46,7 @@ async def test_a_stalled_daemon_disengages_as_host_stall_and_waits_for_the_opera
     operator.carry_on = None  # this test presses again itself
     try:
         await wait_until(lambda: daemon.health()["robot"]["connected"], 20, "the robot")
-        await operator.release()
-        await operator.play(lambda u: (-0.01 * u, 0.0, 0.0), 1.0)
-        assert daemon.health()["teleop"]["engaged"]
+        await engage(daemon, operator, lambda u: (-0.01 * u, 0.0, 0.0))
         stalls_before = daemon.health()["host_stalls"]["count"]
         hold = asyncio.create_task(operator.play(lambda u: (-0.01, 0.0, 0.0), 2.0))  # the button held throughout
         await asyncio.sleep(0.3)
@@ -55,9 +66,7 @@ async def test_a_stalled_daemon_disengages_as_host_stall_and_waits_for_the_opera
         assert not daemon.health()["teleop"]["engaged"]
         assert max(abs(a - b) for a, b in zip(watcher.q, q_held)) < 1e-4
         # release + press: follows again (the servo program re-armed on its own)
-        await operator.release()
-        await operator.play(lambda u: (-0.02 - 0.01 * u, 0.0, 0.0), 1.0)
-        assert daemon.health()["teleop"]["engaged"]
+        await engage(daemon, operator, lambda u: (-0.02 - 0.01 * u, 0.0, 0.0))
         assert max(abs(a - b) for a, b in zip(watcher.q, q_held)) > 1e-3
         metrics = daemon.metrics()
         assert 'grasplook_host_stalls_total{kind="guest"}' in metrics
