@@ -30,6 +30,8 @@ from grasplook.teleop.workspace import Vec3, Workspace
 
 VELOCITY_FILTER_S = 0.004  # first-order low-pass on the finite-difference velocity
 MAX_PACKET_GAP_S = 0.1     # a longer gap between packets restarts the velocity estimate
+MAX_RAMP_DT_S = 0.02       # the most one packet may advance a ramp: after a pause (a host stall,
+                           # a late packet) the force goes on fading, it does not step
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,7 +114,7 @@ class ForceRenderer:
         if not s.enabled or not inputs.engaged:
             return self._zero(inputs)
         dt = self._step_time(inputs)
-        ramp_step = dt / s.ramp_s
+        ramp_step = min(dt, MAX_RAMP_DT_S) / s.ramp_s
         self._gain = _slew(self._gain, 1.0, ramp_step)
         v = self._velocity
         to_haptic = (inputs.haptic2base_rotation, inputs.scale, inputs.locks)

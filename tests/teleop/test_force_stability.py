@@ -88,3 +88,23 @@ def test_a_free_handle_bouncing_off_the_wall_gains_no_energy(rate_hz):
     assert leaving, "the wall did not push the handle back out"
     assert max(leaving) < abs(v_in)                    # passive: it leaves slower than it came
     assert max(WALL_X - x for _, x, _, _ in trace) < 0.05
+
+
+def test_a_pause_between_packets_does_not_step_the_grasp_force():
+    """After a host stall the grasp force goes on fading in: one packet advances a ramp by at
+    most MAX_RAMP_DT_S, however long the pause before it."""
+    from grasplook.teleop.force_feedback import MAX_RAMP_DT_S
+
+    settings = ForceFeedbackSettings()
+    renderer = ForceRenderer(settings, UR3)
+
+    def squeeze(seq, t_s):
+        return renderer.render(ForceInputs(seq, t_s, (0.0, 0.0, 0.0), True, following=True,
+                                           commanded_base_m=(0.1, -0.3, 0.2), actual_base_m=(0.1, -0.3, 0.2),
+                                           gripper_command=1.0, gripper_position=0.6, gripper_object=True))
+
+    forces = [squeeze(k, 0.002 * k).reply.gripper_force_n for k in range(1, 11)]  # 18 ms of fade-in
+    after_pause = squeeze(11, 0.002 * 10 + 0.3).reply.gripper_force_n          # then 300 ms without packets
+    full = max(squeeze(12 + k, 0.5 + 0.002 * k).reply.gripper_force_n for k in range(400))
+    assert 0.0 < forces[-1] < after_pause < full
+    assert after_pause - forces[-1] <= full * MAX_RAMP_DT_S / settings.ramp_s * 1.01
