@@ -91,14 +91,16 @@ async def test_twin_streams_state_at_50_hz_with_consecutive_seq(daemon):
         assert hello["type"] == "hello" and hello["robot_model"] == "ur3"
         assert len(hello["classes"]) == 8
         arrivals, seqs = [], []
+        stalled_s = daemon.host_stall_s()
         while len(seqs) < 151:
             message = json.loads(await asyncio.wait_for(ws.recv(), 2))
             if message["type"] == "state":
                 arrivals.append(time.monotonic())
                 seqs.append(message["seq"])
+        stalled_s = daemon.host_stall_s() - stalled_s  # the time the host took from us all meanwhile
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
-    rate_hz = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
-    assert 45.0 <= rate_hz <= 55.0
+    rate_hz = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0] - stalled_s)
+    assert 45.0 <= rate_hz <= 55.0, (rate_hz, stalled_s)
     assert daemon.terminate() == 0
 
 

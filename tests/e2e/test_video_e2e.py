@@ -123,7 +123,7 @@ async def test_two_cameras_a_file_and_a_missing_device(daemon):
     unplugged = video["unplugged"]
     assert not unplugged["available"] and "uvc:/dev/video97: no such device" in unplugged["reason"]
     assert unplugged["failures"] >= 2  # retried with back-off
-    assert video["wrist"]["frames"] >= 0.8 * FPS * WINDOW_S
+    assert video["wrist"]["frames"] >= 0.8 * FPS * (WINDOW_S - stalled_s)
 
     # A new client's hello tells it the same.
     async with connect(daemon.twin_url) as ws:
