@@ -9,6 +9,7 @@ import asyncio
 import json
 
 from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosedOK
 
 from grasplook.trials.synthetic import write_session
 from grasplook.twin.replay import ReplayServer
@@ -29,8 +30,11 @@ async def replay_messages(session, **kwargs) -> list[dict]:
     """Everything a client receives from a replay, with a ping and a command answered on the way."""
     async with ReplayServer(session, port=0, **kwargs) as server:
         async with connect(server.url) as ws:
-            await ws.send(json.dumps({"type": "ping", "id": 9, "client_t": 2.0}))
-            await ws.send(json.dumps({"type": "command", "id": 10, "command": "stop"}))
+            try:
+                await ws.send(json.dumps({"type": "ping", "id": 9, "client_t": 2.0}))
+                await ws.send(json.dumps({"type": "command", "id": 10, "command": "stop"}))
+            except ConnectionClosedOK:  # a fast replay behind schedule after a stall is over at once
+                pass
             messages = []
             async with asyncio.timeout(30):
                 async for raw in ws:
