@@ -378,6 +378,9 @@ async def serve(settings: Settings, *, mock: bool, ready_file: Path | None = Non
     app.scheduling = realtime.serving(settings.daemon, heavy_threads=app.perception.enabled and
                                       p.detector == "maskrcnn" and not p.detector_process)
     app.gc_pauses.install()  # pauses while serving: not start-up's one full collection (settle_heap)
+    # raise_priority gave every other thread the helpers' class: the monitor goes back to the
+    # loop's, and the settling just done (a full collection holding the GIL) is no stall
+    app.stalls.serving(settings.daemon.realtime_priority)
     print(endpoints.banner(__version__, mock=mock, cameras=app.video.ids), flush=True)
     if ready_file is not None:
         endpoints.write_ready_file(ready_file)

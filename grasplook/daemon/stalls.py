@@ -159,6 +159,21 @@ class StallMonitor:
         self._thread = threading.Thread(target=self._run, args=(priority,), name="stall-monitor", daemon=True)
         self._thread.start()
 
+    def serving(self, priority: int) -> None:
+        """Once the daemon serves: the monitor thread at *priority* again (the daemon's
+        start-up gave every helper its class) and the gap so far forgotten (start-up's
+        settling holds the GIL; it is not the host's doing)."""
+        thread = self._thread
+        if thread is not None and thread.native_id is not None and priority > 0 and hasattr(os, "SCHED_FIFO"):
+            try:
+                os.sched_setscheduler(thread.native_id, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
+                                      os.sched_param(priority))
+                self.policy = f"fifo {priority}"
+            except OSError as exc:
+                log.debug("stall monitor keeps its class: %s", exc)
+        with self._lock:
+            self._last_s, self._last_cpu_s = self._clock(), self._cpu_clock()
+
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
