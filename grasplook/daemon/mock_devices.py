@@ -90,9 +90,10 @@ def _serve_devices(conn, settings_json: str) -> None:
 
 
 def _wait_for_stop(conn) -> None:
-    try:
-        conn.recv()  # None from close(), or EOF when the parent is gone
-    except (EOFError, OSError):
+    """Until the parent's close() (None) or its going away (EOF)."""
+    from grasplook.vision.runtime.child import requests
+
+    for _ in requests(conn):
         pass
 
 

@@ -58,6 +58,14 @@ _ERROR_COUNTERS = {"velocity": "ik_velocity", "unreachable": "ik_unreachable", "
 log = logging.getLogger("grasplook.control")
 
 
+class Stall(Protocol):
+    """What ``stall_between`` returns (grasplook.daemon.stalls.Stall)."""
+
+    @property
+    def duration_s(self) -> float: ...
+    def describe(self) -> str: ...
+
+
 class Robot(Protocol):
     @property
     def connected(self) -> bool: ...
@@ -88,7 +96,7 @@ class ControlLoop:
                  on_target: Callable[[float, tuple, tuple], None] | None = None,
                  on_outcome: Callable[[ControlOutcome], None] | None = None,
                  clock: Callable[[], float] | None = None,
-                 stall_between: Callable[[float, float], object | None] | None = None,
+                 stall_between: Callable[[float, float], Stall | None] | None = None,
                  stall_fault_min_s: float = 0.05) -> None:
         self.tracker = tracker
         self.mapper = mapper
@@ -239,10 +247,10 @@ class ControlLoop:
         if self._stall_between is None:
             return reason
         stall = self._stall_between(t0_s, t1_s)
-        if stall is None or getattr(stall, "duration_s", min_s) < min_s:
+        if stall is None or stall.duration_s < min_s:
             return reason
         self.counters["host_stall"] += 1
-        log.info("%s after a host stall (%s)", reason, getattr(stall, "describe", lambda: "")())
+        log.info("%s after a host stall (%s)", reason, stall.describe())
         return "host_stall"
 
     def _disengage(self, reason: str, now_s: float) -> None:

@@ -127,6 +127,9 @@ class Window:
     def duration_s(self):
         return self.end_s - self.start_s
 
+    def describe(self):
+        return f"{self.duration_s * 1e3:.0f} ms"
+
 
 class Stalls:
     """Stand-in for daemon/stalls.py's stall_between: host stalls as windows."""
