@@ -14,6 +14,10 @@ state package. Stop rules, checked on every package:
 - not RUNNING, or a protective/safety stop: hold and abort (never resumed by itself);
 - the arm more than ``max_tracking_rad`` behind the commanded target: hold and abort;
 - nobody holding the dead-man (or no robot link) for ``wait_s``: abort.
+
+The profile's clock advances by the time between packages, but by at most ``max_step_s`` per
+package: after a pause of this process (a loaded machine, a host stall) the move goes on from
+where it was instead of jumping ahead by the pause.
 """
 
 from __future__ import annotations
@@ -89,6 +93,7 @@ class Mover:
 
     def __init__(self, driver, deadman: DeadMan, *, speed_rad_s: float, accel_rad_s2: float,
                  max_tracking_rad: float = 0.2, stale_s: float = 0.5, wait_s: float = 120.0, max_link_faults: int = 3,
+                 max_step_s: float = 0.02,
                  clock: Callable[[], float] = time.monotonic, on_prompt: Callable[[str], None] | None = None) -> None:
         self.driver = driver
         self.deadman = deadman
@@ -98,6 +103,7 @@ class Mover:
         self.stale_s = stale_s
         self.wait_s = wait_s
         self.max_link_faults = max_link_faults
+        self.max_step_s = max_step_s
         self.clock = clock
         self.on_prompt = on_prompt or (lambda text: log.info("%s", text))
         self._tick = asyncio.Event()
@@ -141,7 +147,7 @@ class Mover:
         """Returns once the arm is still at *q_target* (holding). Raises MotionAborted."""
         target = tuple(float(v) for v in q_target)
         move: JointMove | None = None
-        start_s = 0.0
+        t = last_s = 0.0              # the profile's clock, and when it last advanced
         waiting_since = self.clock()
         prompted = False
         faults = 0
@@ -182,13 +188,14 @@ class Mover:
                 if not still:
                     continue          # stopping from a release: start again from rest
                 move = JointMove(tuple(state.q_rad), target, self.speed_rad_s, self.accel_rad_s2)
-                start_s = now
+                t, last_s = 0.0, now
                 commanded = move.q_from
             lag = max(abs(a - c) for a, c in zip(state.q_rad, commanded))
             if lag > self.max_tracking_rad:
                 self.driver.hold()
                 raise MotionAborted(f"the arm is {lag:.3f} rad behind its target (limit {self.max_tracking_rad} rad)")
-            t = now - start_s
+            t += min(now - last_s, self.max_step_s)
+            last_s = now
             commanded = move.at(t)
             self.driver.servo_to(commanded)
             if t >= move.duration_s and still and max(abs(a - b) for a, b in zip(state.q_rad, target)) < ARRIVED_RAD:

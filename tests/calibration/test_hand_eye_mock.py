@@ -5,6 +5,7 @@ import asyncio
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from grasplook.calibration.motion import Mover
 from grasplook.calibration.report import difference, snippet
 from grasplook.calibration.session import build_driver, targets_for
 from grasplook.config import Settings
+from grasplook.daemon.stalls import StallMonitor
 from grasplook.kinematics import pose_to_transform
 from grasplook.mocks.ur.controller import MockRobot
 
@@ -59,6 +61,32 @@ class _Switch:
         self.on = False
 
 
+@pytest.fixture
+def host_stalls():
+    """Host stalls (a VM paused, `make test-stalls`) as the daemon sees them: the robot's watchdog
+    rightly halts the program then, and the mover releases the dead-man."""
+    monitor = StallMonitor()
+    monitor.start()
+    yield monitor
+    monitor.stop()
+
+
+async def _hold_until(done, move, switch, mover, host_stalls, timeout_s, tries=4):
+    """Hold the dead-man until done() or the move ends; where a link fault released it and a
+    host stall came with it, press again (as an operator would), at most *tries* times."""
+    for _ in range(tries):
+        switch.on = True
+        pressed_s, faults = time.monotonic(), mover.link_faults
+        while not (done() or move.done()) and switch.on and time.monotonic() - pressed_s < timeout_s:
+            await asyncio.sleep(0.01)
+        if switch.on or move.done() or done():
+            return
+        assert mover.link_faults > faults
+        assert host_stalls.stall_between(pressed_s, time.monotonic()) is not None, \
+            "the mover lost the robot link with no host stall to explain it"
+    raise AssertionError(f"host stalls released the dead-man {tries} times")
+
+
 async def _rig():
     s = Settings()
     robot = MockRobot("ur3", rtde_port=0, script_port=0, dashboard_port=0, q_rad=s.mock.robot_start_q_rad)
@@ -69,12 +97,12 @@ async def _rig():
     return robot, s.model_copy(update={"robot": rs})
 
 
-async def test_releasing_the_deadman_holds_the_arm_and_a_press_resumes():
+async def test_releasing_the_deadman_holds_the_arm_and_a_press_resumes(host_stalls):
     robot, s = await _rig()
     switch = _Switch()
     mover = None
     driver = build_driver(s, lambda st: mover.on_state(st))
-    mover = Mover(driver, switch, speed_rad_s=0.5, accel_rad_s2=2.0, wait_s=5.0)
+    mover = Mover(driver, switch, speed_rad_s=0.5, accel_rad_s2=2.0, wait_s=5.0, max_link_faults=8)
     task = asyncio.create_task(driver.run())
     try:
         for _ in range(200):
@@ -84,10 +112,7 @@ async def test_releasing_the_deadman_holds_the_arm_and_a_press_resumes():
         q0 = np.array(driver.state.q_rad)
         target = tuple(q0 + np.array([0.4, 0.0, 0.0, 0.0, 0.0, 0.3]))
         move = asyncio.create_task(mover.move_to(target))
-        for _ in range(300):                                          # under way (bounded wait)
-            if driver.state.q_rad[0] - q0[0] > 0.05:
-                break
-            await asyncio.sleep(0.01)
+        await _hold_until(lambda: driver.state.q_rad[0] - q0[0] > 0.05, move, switch, mover, host_stalls, 3.0)
         switch.on = False
         for _ in range(300):                                          # the hold takes effect
             await asyncio.sleep(0.01)
@@ -100,8 +125,8 @@ async def test_releasing_the_deadman_holds_the_arm_and_a_press_resumes():
         await asyncio.sleep(0.3)
         assert np.allclose(driver.state.q_rad, q_held, atol=1e-4)    # and stays there
         assert not move.done()
-        switch.on = True
-        await asyncio.wait_for(move, 5.0)
+        await _hold_until(lambda: False, move, switch, mover, host_stalls, 5.0)
+        await asyncio.wait_for(move, 0.1)
         assert np.allclose(driver.state.q_rad, target, atol=3e-3)
         assert mover.releases == 1
     finally:
@@ -110,13 +135,14 @@ async def test_releasing_the_deadman_holds_the_arm_and_a_press_resumes():
         await robot.stop()
 
 
-async def test_a_lost_link_holds_the_arm_until_the_link_is_back_and_a_new_press():
+async def test_a_lost_link_holds_the_arm_until_the_link_is_back_and_a_new_press(host_stalls):
     robot, s = await _rig()
     switch = _Switch()
     prompts = []
     mover = None
     driver = build_driver(s, lambda st: mover.on_state(st))
-    mover = Mover(driver, switch, speed_rad_s=0.5, accel_rad_s2=2.0, wait_s=10.0, on_prompt=prompts.append)
+    mover = Mover(driver, switch, speed_rad_s=0.5, accel_rad_s2=2.0, wait_s=10.0, max_link_faults=8,
+                  on_prompt=prompts.append)
     task = asyncio.create_task(driver.run())
     try:
         for _ in range(200):
@@ -126,24 +152,22 @@ async def test_a_lost_link_holds_the_arm_until_the_link_is_back_and_a_new_press(
         q0 = np.array(driver.state.q_rad)
         target = tuple(q0 + np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0]))
         move = asyncio.create_task(mover.move_to(target))
-        for _ in range(300):
-            if driver.state.q_rad[0] - q0[0] > 0.05:
-                break
-            await asyncio.sleep(0.01)
+        await _hold_until(lambda: driver.state.q_rad[0] - q0[0] > 0.05, move, switch, mover, host_stalls, 3.0)
+        faults = mover.link_faults
         robot.set_streaming(False)                  # the link goes silent: the program's watchdog stops the arm
         for _ in range(300):
             if not switch.on:
                 break
             await asyncio.sleep(0.01)
-        assert not switch.on and mover.link_faults == 1   # the fault released the dead-man
+        assert not switch.on and mover.link_faults == faults + 1   # the fault released the dead-man
         robot.set_streaming(True)
         await asyncio.sleep(1.5)                    # the link is back, but nobody pressed again
         assert not move.done()
         assert np.allclose(driver.state.q_rad[0], robot.history()[-1].q_rad[0], atol=1e-3)
         moved_so_far = driver.state.q_rad[0] - q0[0]
         assert moved_so_far < 0.45
-        switch.on = True                            # the new press
-        await asyncio.wait_for(move, 8.0)
+        await _hold_until(lambda: False, move, switch, mover, host_stalls, 8.0)   # the new press
+        await asyncio.wait_for(move, 0.1)
         assert np.allclose(driver.state.q_rad, target, atol=3e-3)
         assert any("press the dead-man again" in p for p in prompts)
     finally:

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from grasplook.calibration.deadman import ButtonLatch
-from grasplook.calibration.motion import JointMove
+from grasplook.calibration.motion import JointMove, Mover
 
 
 @pytest.mark.parametrize("delta", [0.02, 0.3, 1.5])
@@ -43,3 +43,55 @@ def test_latch_needs_a_press_after_start_release_stale_and_source_change():
     latch.sample(0.26, False, "udp:b")
     assert not latch.held(0.26)
     assert latch.presses == 2
+
+
+class _Arm:
+    """A driver whose arm is wherever it was last sent, at rest; a state package per tick."""
+
+    connected = ready = True
+
+    def __init__(self, q_rad):
+        self.state = _State(tuple(q_rad))
+        self.sent = []
+
+    def servo_to(self, q_rad):
+        self.sent.append(tuple(q_rad))
+        self.state = _State(tuple(q_rad))
+
+    def hold(self):
+        pass
+
+
+class _State:
+    safety_mode, robot_mode = 1, 7
+    qd_rad_s = (0.0,) * 6
+
+    def __init__(self, q_rad):
+        self.q_rad = q_rad
+
+
+class _Held:
+    def held(self, now_s):
+        return True
+
+    def release(self):
+        raise AssertionError("nothing here should release the dead-man")
+
+
+async def test_a_pause_between_packages_does_not_jump_the_commanded_joints():
+    import asyncio
+
+    clock = [0.0]
+    arm = _Arm((0.0,) * 6)
+    mover = Mover(arm, _Held(), speed_rad_s=0.5, accel_rad_s2=2.0, max_step_s=0.02, clock=lambda: clock[0])
+    task = asyncio.create_task(mover.move_to((1.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+    for i in range(600):
+        await asyncio.sleep(0)
+        clock[0] += 0.25 if i == 200 else 0.008      # one package arrives 250 ms late
+        mover.on_state(arm.state)
+        if task.done():
+            break
+    await asyncio.wait_for(task, 1.0)
+    steps = np.abs(np.diff([q[0] for q in arm.sent]))
+    assert steps.max() <= 0.5 * 0.02 + 1e-9          # never more than the top speed times max_step_s
+    assert np.isclose(arm.sent[-1][0], 1.0)
