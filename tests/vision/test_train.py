@@ -152,3 +152,48 @@ def test_full_recipe_resumes_exactly_with_bfloat16_autocast(dataset, tmp_path):
     second = engine.train(model, dataset, cfg, tmp_path / "b", resume=ckpt, progress=False)
     assert first["losses"] + second["losses"] == full["losses"]
     assert model.transform.min_size == (cfg.min_size,)  # the test size is back after training
+
+
+def test_the_held_out_curve_logs_keeps_the_best_and_does_not_change_the_training(dataset, data_dir, tmp_path):
+    from grasplook.vision.training.curve import BEST, CURVE, HeldOutCurve, read_curve
+    from grasplook.vision.weights import read_weights
+
+    cfg = dataclasses.replace(PRESETS["tiny"], iterations=6, checkpoint_every=100,
+                              train_min_sizes=(56, 72))   # scale jitter: the evaluation must not see it
+    plain = engine.train(_model(cfg), dataset, cfg, tmp_path / "plain", progress=False)
+    seen = []
+
+    class Spy(HeldOutCurve):
+        def __call__(self, model, iteration, checkpoint_path):
+            seen.append((iteration, model.training, model.transform.min_size))
+            return super().__call__(model, iteration, checkpoint_path)
+
+    run = tmp_path / "curve"
+    spy = Spy(dataset, run, max_images=3)
+    spy.best_mask_ap50 = -1.0                         # the first evaluation is the best so far
+    curved = engine.train(_model(cfg), dataset, cfg, run, progress=False, evaluator=spy, eval_every=4)
+    assert curved["losses"] == plain["losses"]
+    assert seen == [(4, False, (64,)), (6, False, (64,))]
+    recs = read_curve(run / CURVE)
+    assert [r["iteration"] for r in recs] == [4, 6] and recs == curved["curve"]
+    assert all(r["images"] == 3 and set(r["per_class_mask_AP50"]) == set(dataset.class_names) for r in recs)
+    assert recs[0]["best"]
+    best_iteration = max((r for r in recs if r["best"]), key=lambda r: r["iteration"])["iteration"]
+    assert read_weights(run / BEST)["trained"]["iterations"] == best_iteration
+    again = HeldOutCurve(dataset, run, max_images=3)  # a resumed run knows the best so far
+    assert again.best_mask_ap50 == max(r["mask_AP50"] for r in recs if r["best"])
+
+
+def test_cli_train_with_a_held_out_set(data_dir, tmp_path):
+    from grasplook.errors import UsageError
+
+    run = tmp_path / "run"
+    assert _cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--quiet",
+                 "--iterations", "2", "--eval-data", str(data_dir), "--eval-every", "1", "--eval-images", "2"]) == 0
+    assert (run / "curve.jsonl").read_text().count("\n") == 2 and (run / "curve.png").is_file()
+    with pytest.raises(UsageError, match="--eval-every"):
+        _cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--eval-data", str(data_dir),
+              "--eval-every", "0"])
+    with pytest.raises(UsageError, match="--eval-data"):
+        _cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--eval-data",
+              str(tmp_path / "nope")])

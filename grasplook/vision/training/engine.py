@@ -18,6 +18,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -177,10 +178,16 @@ def load_checkpoint(path) -> dict:
 
 
 def train(model, dataset: CocoInstances, cfg: TrainConfig, out_dir, *, device="cpu", resume: dict | None = None,
-          stop_at: int | None = None, progress: bool = True, extra_meta: dict | None = None) -> dict:
+          stop_at: int | None = None, progress: bool = True, extra_meta: dict | None = None,
+          evaluator: Callable[..., dict] | None = None, eval_every: int = 0) -> dict:
     """Train *model* on *dataset* for ``cfg.iterations`` (or until *stop_at* / ``cfg.max_minutes``).
 
-    Returns {"iteration", "losses" (per-iteration total loss list of this run), "stopped"}.
+    With *evaluator* (a ``curve.HeldOutCurve``), every *eval_every* iterations and at the end
+    the model is checkpointed and handed over in eval mode at its test input size:
+    ``evaluator(model, iteration, checkpoint_path)``. Evaluation draws no random numbers, so
+    the run trains exactly as without it.
+
+    Returns {"iteration", "losses" (per-iteration total loss list of this run), "stopped", "curve"}.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -213,6 +220,7 @@ def train(model, dataset: CocoInstances, cfg: TrainConfig, out_dir, *, device="c
     t0 = time.monotonic()
     losses: list[float] = []
     stopped = "done"
+    curve: list[dict] = []
     bar = None
     if progress and rank == 0:
         from tqdm import tqdm
@@ -262,9 +270,23 @@ def train(model, dataset: CocoInstances, cfg: TrainConfig, out_dir, *, device="c
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(loss=f"{loss_value:.3f}", lr=f"{lr:.2g}")
-            if it % cfg.checkpoint_every == 0 or it == end:
+            evaluate_now = evaluator is not None and eval_every > 0 and (it % eval_every == 0 or it == end)
+            if it % cfg.checkpoint_every == 0 or it == end or evaluate_now:
                 save_checkpoint(out / CHECKPOINT, model, optimizer, scheduler, scaler, it, cfg,
                                 dataset.class_names, extra_meta)
+            if evaluate_now:
+                assert evaluator is not None
+                core.transform.min_size = test_sizes
+                core.eval()
+                rec = evaluator(core, it, out / CHECKPOINT)
+                train_model.train()
+                if cfg.train_min_sizes:
+                    core.transform.min_size = tuple(int(v) for v in cfg.train_min_sizes)
+                curve.append(rec)
+                if bar is not None:
+                    best = " - best so far" if rec["best"] else ""
+                    bar.write(f"iteration {it}: held-out mask AP50 {rec['mask_AP50']:.1f}, box AP50 "
+                              f"{rec['box_AP50']:.1f} ({rec['images']} images){best}")
         if cfg.max_minutes is not None and (time.monotonic() - t0) > cfg.max_minutes * 60 and it < end:
             stopped = "time"
             if rank == 0:
@@ -276,7 +298,7 @@ def train(model, dataset: CocoInstances, cfg: TrainConfig, out_dir, *, device="c
     core.transform.min_size = test_sizes
     if it < cfg.iterations and stopped == "done":
         stopped = "stop_at"
-    return {"iteration": it, "losses": losses, "stopped": stopped}
+    return {"iteration": it, "losses": losses, "stopped": stopped, "curve": curve}
 
 
 def plot_losses(log_path, png_path) -> None:

@@ -3,7 +3,8 @@
 Writes into ``--out``: ``checkpoint.pt`` (model, optimizer, scheduler, scaler, iteration,
 resolved config, class names), ``log.jsonl`` (losses every ``log_every`` iterations),
 ``config.json``, ``loss.png`` and, when training completes or stops on its time budget,
-``model.pt`` (inference weights, see ``export.py``). Re-running with the same ``--out``
+``model.pt`` (inference weights, see ``export.py``); with ``--eval-data``, ``curve.jsonl``,
+``curve.png`` and ``best.pt`` (the held-out curve, see ``curve.py``). Re-running with the same ``--out``
 resumes from its checkpoint. Multi-GPU: ``torchrun --nproc-per-node N -m grasplook train ...``.
 """
 
@@ -55,6 +56,10 @@ def main(args) -> int:
     from grasplook.vision.training.dataset import annotation_file
 
     cfg = resolve_config(args)
+    if args.eval_data and (args.eval_every <= 0 or args.eval_images <= 0):
+        raise UsageError(f"--eval-every ({args.eval_every}) and --eval-images ({args.eval_images}) must be positive")
+    if args.eval_data and not Path(args.eval_data).is_dir():
+        raise UsageError(f"--eval-data: {args.eval_data} is not a directory")
     data = Path(args.data)
     if not data.is_dir():
         raise UsageError(f"--data: {data} is not a directory")
@@ -96,16 +101,29 @@ def main(args) -> int:
     if rank == 0:
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
     meta = {"dataset": str(data), "train_images": len(dataset)}
+    evaluator = None
+    if args.eval_data and rank == 0:
+        from grasplook.vision.training.curve import HeldOutCurve
+
+        held_out = engine.CocoInstances(annotation_file(Path(args.eval_data), "test"), Path(args.eval_data))
+        if list(held_out.class_names) != list(dataset.class_names):
+            raise UsageError(f"--eval-data: classes {list(held_out.class_names)} differ from the training "
+                             f"data's {list(dataset.class_names)}")
+        evaluator = HeldOutCurve(held_out, out, max_images=args.eval_images, device=device)
     if rank == 0:
         amp_on, amp_dtype, _ = engine.amp_settings(cfg, device)
         print(f"training {cfg.preset} ({cfg.arch}) on {device}, mixed precision "
               f"{str(amp_dtype).replace('torch.', '') if amp_on else 'off'}, {len(dataset)} images")
     t0 = time.monotonic()
     result = engine.train(model, dataset, cfg, out, device=device, resume=resume, stop_at=args.stop_at,
-                          progress=not args.quiet, extra_meta=meta)
+                          progress=not args.quiet, extra_meta=meta, evaluator=evaluator, eval_every=args.eval_every)
     wall = time.monotonic() - t0
     if rank == 0:
         engine.plot_losses(out / engine.LOG, out / "loss.png")
+        if evaluator is not None:
+            from grasplook.vision.training.curve import CURVE, plot_curve
+
+            plot_curve(out / CURVE, out / "curve.png")
         from grasplook.vision.weights import export_checkpoint
 
         export_checkpoint(out / engine.CHECKPOINT, out / "model.pt")
@@ -135,4 +153,8 @@ def add_arguments(p) -> None:
     p.add_argument("--resume", help="checkpoint to resume from (default: OUT/checkpoint.pt if present)")
     p.add_argument("--stop-at", type=int, help="stop at this iteration (the schedule still spans --iterations)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any preset field (repeatable)")
+    p.add_argument("--eval-data", help="a dataset folder whose test split is the held-out set for the curve "
+                   "(mask AP50 every --eval-every iterations into OUT/curve.jsonl; the best in OUT/best.pt)")
+    p.add_argument("--eval-every", type=int, default=300, help="iterations between held-out evaluations (300)")
+    p.add_argument("--eval-images", type=int, default=60, help="held-out images per evaluation (60)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
