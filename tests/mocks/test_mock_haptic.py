@@ -19,7 +19,7 @@ from grasplook.haptic.force_reply import encode_tcp as encode_reply_tcp
 from grasplook.haptic.packet import BUTTON_ENGAGE, TcpDeframer, decode
 from grasplook.mocks.haptic.force_log import COLUMNS, ForceLog, read_force_log
 from grasplook.mocks.haptic.motions import Motion, get_motion, wall
-from grasplook.mocks.haptic.player import play
+from grasplook.mocks.haptic.player import MAX_BEHIND_PERIODS, play
 
 
 def reply_for(packet):
@@ -170,8 +170,48 @@ async def test_re_engage_releases_and_presses_again_after_the_server_disengaged(
     assert server.dropped and server.engaged, "the player did not get the server engaged again"
     assert _presses(server.packets) == 2  # the motion's own press, and one after the disengage
     first_press = next(i for i, p in enumerate(server.packets) if p.engaged)
-    released_later = [p for p in server.packets[first_press:] if not p.engaged]
-    assert 5 <= len(released_later) <= 20  # released for ~50 ms at 200 Hz, once
+    later = server.packets[first_press:]
+    released = [i for i, p in enumerate(later) if not p.engaged]
+    assert released == list(range(released[0], released[-1] + 1))     # one release
+    held_off_s = later[released[-1] + 1].t_s - later[released[0]].t_s
+    # ~50 ms (longer only where a host stall froze the player meanwhile: at most 300 ms under
+    # `make test-stalls`), and never a burst of stale packets (at most MAX_BEHIND_PERIODS at once)
+    assert 0.045 <= held_off_s < 0.5
+    assert len(released) <= 0.05 * 200 + MAX_BEHIND_PERIODS + 1
+
+
+def _frozen(at_s, pause_s):
+    """The hold motion, in a process that freezes for *pause_s* once, at *at_s*."""
+    import time
+
+    held = get_motion("hold")
+    pending = [True]
+
+    def at(t):
+        if pending and t >= at_s:
+            pending.clear()
+            time.sleep(pause_s)   # nothing runs: as a host stall looks from inside
+        return held.at(t)
+
+    return Motion("frozen", 0.8, at)
+
+
+async def test_after_a_pause_the_player_skips_the_missed_slots_instead_of_bursting():
+    server = _Disengaging(drop_after=10**6)
+    transport, _ = await asyncio.get_running_loop().create_datagram_endpoint(lambda: server,
+                                                                             local_addr=("127.0.0.1", 0))
+    try:
+        sent = await asyncio.wait_for(play(_frozen(0.3, 0.2), "127.0.0.1", transport.get_extra_info("sockname")[1],
+                                           rate_hz=200.0), 10)
+    finally:
+        transport.close()
+    stamps = [p.t_s for p in server.packets]
+    assert len(stamps) == sent
+    gap = max(range(1, len(stamps)), key=lambda i: stamps[i] - stamps[i - 1])
+    assert stamps[gap] - stamps[gap - 1] >= 0.19                       # the pause
+    burst = sum(1 for t in stamps[gap:] if t - stamps[gap] < 0.002)
+    assert burst <= MAX_BEHIND_PERIODS + 1
+    assert sent < 0.8 * 200 - 0.2 * 200 * 0.5                         # the missed slots were skipped
 
 
 async def test_without_re_engage_the_player_keeps_pressing_and_stays_disengaged():

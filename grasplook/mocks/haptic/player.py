@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import socket
 import time
 from collections import OrderedDict
@@ -22,6 +23,7 @@ from grasplook.mocks.haptic.motions import Motion
 log = logging.getLogger("grasplook.mock.haptic")
 
 OnReply = Callable[[ForceReply, HapticPacket | None, float], None]
+MAX_BEHIND_PERIODS = 5  # further behind its schedule than this, the sender skips the slots it missed
 _SENT_KEPT = 4096  # packets remembered for matching replies
 
 
@@ -32,11 +34,18 @@ class _Replies:
         self.on_reply = on_reply
         self.keep_sent = keep_sent or on_reply is not None
         self.sent: OrderedDict[int, HapticPacket] = OrderedDict()
+        self.sent_s: OrderedDict[int, float] = OrderedDict()  # seq -> when it was sent (t_s)
         self.received = 0
         self.rejected = 0
-        self.not_engaged_since_s: float | None = None  # the first of the replies in a row saying "not engaged"
+        # Replies in a row saying "not engaged": when the first and the newest of the packets
+        # they answer were sent (the sender's clock, so a pause between sending and the reply
+        # arriving changes nothing).
+        self.not_engaged_sent_s: tuple[float, float] | None = None
 
     def remember(self, packet: HapticPacket) -> None:
+        self.sent_s[packet.seq] = packet.t_s
+        if len(self.sent_s) > _SENT_KEPT:
+            self.sent_s.popitem(last=False)
         if not self.keep_sent:
             return
         self.sent[packet.seq] = packet
@@ -53,20 +62,24 @@ class _Replies:
             return
         self.received += 1
         now = time.monotonic()
+        sent_s = self.sent_s.get(reply.seq)
         if reply.engaged:
-            self.not_engaged_since_s = None
-        elif self.not_engaged_since_s is None:
-            self.not_engaged_since_s = now
+            self.not_engaged_sent_s = None
+        elif sent_s is not None:
+            first_s = sent_s if self.not_engaged_sent_s is None else self.not_engaged_sent_s[0]
+            self.not_engaged_sent_s = (first_s, sent_s)
         if self.on_reply is not None:
             self.on_reply(reply, self.sent.get(reply.seq), now)
 
 
 class _ReEngage:
     """The operator's hand after a disengage: when the motion holds the engage button but the
-    server's replies have said "not engaged" for ``after_s`` (a stale input, a host stall, a
-    robot fault), let go of the button for ``release_s`` and press again — what the daemon asks
-    of an operator after any disengage (docs/safety.md). Nothing here resumes motion by itself:
-    the server engages only on the press it sees after the release."""
+    server's replies to ``after_s`` of pressed packets have said "not engaged" (a stale input, a
+    host stall, a robot fault), let go of the button for ``release_s`` and press again — what the
+    daemon asks of an operator after any disengage (docs/safety.md). Time is counted on the
+    packets' send times: replies held up by a pause (a host stall) to packets sent before the
+    press do not count against it. Nothing here resumes motion by itself: the server engages
+    only on the press it sees after the release."""
 
     def __init__(self, replies: _Replies, after_s: float = 0.15, release_s: float = 0.05) -> None:
         self.replies = replies
@@ -84,13 +97,14 @@ class _ReEngage:
             return wanted & ~BUTTON_ENGAGE
         if self.pressed_since_s is None:
             self.pressed_since_s = now_s
-        since = self.replies.not_engaged_since_s
-        if since is not None and now_s - max(since, self.pressed_since_s) >= self.after_s:
+        run = self.replies.not_engaged_sent_s
+        if run is not None and run[1] - max(run[0], self.pressed_since_s) >= self.after_s:
             self.releasing_until_s = now_s + self.release_s
             self.pressed_since_s = None
+            self.replies.not_engaged_sent_s = None
             self.count += 1
             log.info("not engaged for %.0f ms while pressing: releasing and pressing again (%d)",
-                     (now_s - since) * 1e3, self.count)
+                     (run[1] - run[0]) * 1e3, self.count)
             return wanted & ~BUTTON_ENGAGE
         return wanted
 
@@ -123,6 +137,9 @@ async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", 
                linger_s: float = 0.05, re_engage: bool = False) -> int:
     """Send the motion at `rate_hz` on an absolute schedule; return the packets sent.
 
+    After a pause longer than `MAX_BEHIND_PERIODS` periods the schedule skips the slots it
+    missed (the motion goes on at the present time), as a device's sender does.
+
     `loops=None` repeats forever. TCP reconnects once per second while the server is away.
     Replies are read while playing and for `linger_s` after the last packet. `re_engage`:
     release and press again after the server disengaged while the motion holds the button
@@ -152,6 +169,11 @@ async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", 
                 delay = start + t - loop.time()
                 if delay > 0:
                     await asyncio.sleep(delay)
+                elif -delay > MAX_BEHIND_PERIODS * period:
+                    # Paused (a host stall, a loaded machine): the hand moved on meanwhile. Go on
+                    # from now, skipping the missed slots, not sending them in one burst.
+                    k = math.ceil((loop.time() - start) / period)
+                    continue
                 position, gripper, buttons = motion.at(t)
                 if hand is not None:
                     buttons = hand.buttons(buttons, time.monotonic())
