@@ -208,7 +208,7 @@ class Application:
     def _on_haptic(self, sample) -> ForceReply:
         self.control.step(sample.received_s)
         reply = self.force.reply(sample)  # sent back to the packet's source by the endpoint
-        self.tap.haptic(sample)
+        self.tap.haptic(sample, reply)
         self.tap.events(sample.received_s, self.trials.on_buttons(sample.received_s, sample.packet.buttons))
         return reply
 

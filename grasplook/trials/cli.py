@@ -1,4 +1,7 @@
-"""`grasplook analyze` and `grasplook replay`. Only argparse at module level."""
+"""`grasplook analyze`, `grasplook replay`, and `grasplook export lerobot`. Only argparse at module level.
+
+`export` is the model export's command (vision/training/cli.py, registered before this module);
+the dataset formats attach under it as `export FORMAT`."""
 
 from __future__ import annotations
 
@@ -32,6 +35,13 @@ def add_commands(subparsers) -> None:
                    help="state rate when states are rebuilt from robot samples (default 50)")
     r.add_argument("--loop", action="store_true", help="start again from the beginning when done")
     r.set_defaults(func=_replay)
+
+    from grasplook.trials.lerobot.cli import add_format
+
+    export = subparsers.choices.get("export")
+    if export is None:  # the model export is not built: `export` holds the dataset formats only
+        export = subparsers.add_parser("export", help="recorded sessions -> a dataset (export lerobot)")
+    add_format(export.add_subparsers(dest="export_format", metavar="FORMAT", parser_class=type(export)))
 
 
 def _existing(paths) -> None:

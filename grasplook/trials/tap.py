@@ -52,13 +52,18 @@ class RecordingTap:
             self.recorder.close()
 
     # --- one method per channel ------------------------------------------------------------
-    def haptic(self, sample) -> None:
+    def haptic(self, sample, reply=None) -> None:
+        """One accepted packet and, when given, the force reply that answered it (its force and
+        the engaged / following flags: what a dataset export reads at the haptic rate)."""
         rec = self.recorder
         if rec is not None:
             p = sample.packet
-            rec.write("haptic", sample.received_s, {"seq": p.seq, "t": p.t_s, "position_m": p.position_m,
-                                                   "gripper": p.gripper, "buttons": p.buttons,
-                                                   "source": sample.source})
+            message = {"seq": p.seq, "t": p.t_s, "position_m": p.position_m, "gripper": p.gripper,
+                       "buttons": p.buttons, "source": sample.source}
+            if reply is not None:
+                message.update(force_n=reply.force_n, gripper_force_n=reply.gripper_force_n,
+                               engaged=reply.engaged, following=reply.following)
+            rec.write("haptic", sample.received_s, message)
 
     def robot(self, state) -> None:
         rec = self.recorder
@@ -71,7 +76,7 @@ class RecordingTap:
     def target(self, t_s: float, position_m: tuple, q_rad: tuple) -> None:
         if self.recorder is not None:
             self.recorder.write("target", t_s, {"position_m": position_m, "rotvec": self._tool_rotvec,
-                                                "engaged": True})
+                                                "q_rad": q_rad, "engaged": True})
 
     def gripper(self, command: float | None, state) -> None:
         if self.recorder is not None:

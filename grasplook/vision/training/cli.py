@@ -44,9 +44,12 @@ def add_commands(subparsers) -> None:
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_evaluate)
 
-    ex = subparsers.add_parser("export", help="training checkpoint -> inference weights file")
-    ex.add_argument("--checkpoint", required=True, help="checkpoint.pt from `grasplook train`")
-    ex.add_argument("--out", required=True, help="weights file to write, e.g. grasplook/data/models/cpu_mobilenet.pt")
+    ex = subparsers.add_parser("export", help="training checkpoint -> inference weights file; "
+                                              "`export lerobot`: sessions -> a LeRobot dataset",
+                               description="With --checkpoint: a training checkpoint -> an inference weights file. "
+                                           "With a FORMAT (lerobot): recorded sessions -> a dataset.")
+    ex.add_argument("--checkpoint", help="checkpoint.pt from `grasplook train` (required for the model export)")
+    ex.add_argument("--out", help="weights file to write, e.g. grasplook/data/models/cpu_mobilenet.pt")
     ex.add_argument("--float32", action="store_true", help="keep float32 tensors (default float16, half the size)")
     ex.add_argument("--score-threshold", type=float, default=0.5,
                     help="suggested detection threshold stored in the file")
@@ -115,6 +118,11 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from grasplook.errors import UsageError
+
+    if args.checkpoint is None or args.out is None:
+        raise UsageError("export: the model export needs --checkpoint and --out; "
+                         "to export sessions as a dataset: grasplook export lerobot SESSION... --out DIR")
     from grasplook.vision.weights import export_checkpoint
 
     doc = export_checkpoint(args.checkpoint, args.out, half=not args.float32, score_threshold=args.score_threshold)
