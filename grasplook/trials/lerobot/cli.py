@@ -78,6 +78,13 @@ def _export_lerobot(args: argparse.Namespace) -> int:
         if not Path(session).exists():
             raise UsageError(f"SESSION {session}: no such file or directory")
     options = _options(args)
+    try:
+        import av  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError as exc:
+        from grasplook.errors import GraspLookError
+
+        raise GraspLookError(f"export lerobot needs {exc.name}: pip install 'grasplook[lerobot]'") from None
     from tqdm import tqdm
 
     from grasplook.trials.lerobot.export import export_lerobot

@@ -18,8 +18,7 @@ from typing import Callable
 
 from grasplook.trials.lerobot import layout
 from grasplook.trials.lerobot.episodes import MODES, cut
-from grasplook.trials.lerobot.errors import (DamagedSessionError, MissingStreamError, NoEpisodesError,
-                                             OutputExistsError)
+from grasplook.trials.lerobot.errors import DamagedSessionError, MissingStreamError, NoEpisodesError, OutputExistsError
 from grasplook.trials.lerobot.plan import GAP_POLICIES, EpisodePlan, SpanRequest, plan_span
 from grasplook.trials.lerobot.streams import SessionStreams, read_streams
 from grasplook.trials.lerobot.video import CODECS
@@ -146,7 +145,8 @@ def export_lerobot(sessions: list[str | Path], out: str | Path, options: ExportO
     planned, cameras = plan_sessions(groups, options, notes)
     n_rows = sum(len(p) for _, plans in planned for p in plans)
     if n_rows == 0:
-        what = {"trials": "no finished trial", "engaged": "no engagement", "session": "no robot state"}[options.episodes]
+        what = {"trials": "no finished trial", "engaged": "no engagement",
+                "session": "no robot state"}[options.episodes]
         raise NoEpisodesError(f"nothing to export: {what} in {len(groups)} session(s) under --episodes "
                               f"{options.episodes}" + "".join(f"\n  {n}" for n in notes))
     on_total(n_rows * max(1, len(cameras)))

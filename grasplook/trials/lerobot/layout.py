@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -119,7 +120,7 @@ class DataFiles:
         self.max_bytes = max_file_mb * 1e6
         self.chunk_index = 0
         self.file_index = 0
-        self._writer = None
+        self._writer: Any = None
         self._path: Path | None = None
 
     def write(self, table) -> tuple[int, int]:

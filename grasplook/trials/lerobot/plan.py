@@ -76,7 +76,7 @@ def columns(streams: SessionStreams, grid_s: np.ndarray) -> dict[str, np.ndarray
     hap_i = resample.at_or_before(streams.haptic.t_s, grid_s)
     handle = _take(streams.haptic, hap_i, slice(0, 4))
     force = _take(streams.haptic, hap_i, slice(4, 8))
-    following = engaged & (_take(streams.haptic, hap_i, slice(10, 11))[:, 0] > 0.5)
+    following = engaged & (_take(streams.haptic, hap_i, slice(9, 10))[:, 0] > 0.5)
     vectors = {
         F.STATE: np.hstack([q_rad, position]),
         F.ACTION: np.hstack([action_q, command]),
@@ -98,7 +98,8 @@ def _gap_text(streams: SessionStreams, span: Span, stream: str, gap: resample.Ga
     elif gap.to_s is None:
         what = f"stops at {gap.from_s - t0:.3f} s into the session, before the episode ends"
     else:
-        what = f"has a {1000 * (gap.to_s - gap.from_s):.0f} ms gap from {gap.from_s - t0:.3f} s to {gap.to_s - t0:.3f} s"
+        what = (f"has a {1000 * (gap.to_s - gap.from_s):.0f} ms gap from {gap.from_s - t0:.3f} s "
+                f"to {gap.to_s - t0:.3f} s")
     return (f"{span.describe()}: {stream} {what}; first row affected at {at}; "
             f"--max-gap-ms is {request.max_gap_s * 1000:g}")
 

@@ -119,7 +119,7 @@ def read_streams(paths: list[Path]) -> SessionStreams:
         name=name, paths=[Path(p) for p in paths],
         robot=Series.build(robot_t, robot_rows, 12), commands=Series.build(cmd_t, cmd_rows, 6),
         commands_without_q=cmd_missing, gripper=Series.build(grip_t, grip_rows, 2),
-        haptic=Series.build(hap_t, hap_rows, 11), events=events,
+        haptic=Series.build(hap_t, hap_rows, 10), events=events,
         frames_t_s={camera: np.asarray(t, dtype=np.float64) for camera, t in frames.items()}, problems=problems,
         metadata=metadata)
 

@@ -130,6 +130,6 @@ def video_info(path: Path) -> dict:
         stream = container.streams.video[0]
         info = {"video.height": stream.height, "video.width": stream.width,
                 "video.codec": stream.codec_context.codec.canonical_name, "video.pix_fmt": stream.pix_fmt,
-                "video.is_depth_map": False, "video.fps": int(stream.base_rate), "video.channels": 3}
+                "video.is_depth_map": False, "video.fps": int(stream.base_rate or 0), "video.channels": 3}
         info["has_audio"] = bool(container.streams.audio)
     return info
