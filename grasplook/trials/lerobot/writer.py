@@ -61,9 +61,10 @@ class DatasetWriter:
         episode_index = len(self.episode_rows)
         task_index = self.tasks.setdefault(plan.span.task, len(self.tasks))
         frame_index = np.arange(n, dtype=np.int64)
-        index_columns: dict[str, np.ndarray] = {"timestamp": (frame_index / self.fps).astype(np.float32), "frame_index": frame_index,
-                         "episode_index": np.full(n, episode_index, dtype=np.int64),
-                         "index": self.total_frames + frame_index, "task_index": np.full(n, task_index, dtype=np.int64)}
+        index_columns: dict[str, np.ndarray] = {
+            "timestamp": (frame_index / self.fps).astype(np.float32), "frame_index": frame_index,
+            "episode_index": np.full(n, episode_index, dtype=np.int64), "index": self.total_frames + frame_index,
+            "task_index": np.full(n, task_index, dtype=np.int64)}
         chunk_index, file_index = self.data.write(layout.episode_table(plan.vectors, index_columns, self.schema))
         ep_stats = {name: stats.vector_stats(values) for name, values in plan.vectors.items()}
         ep_stats.update({name: stats.vector_stats(values) for name, values in index_columns.items()})
