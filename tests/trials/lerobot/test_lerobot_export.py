@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import T0, frame_level, record
+from conftest import frame_level, record
 
 from grasplook.cli import main
 from grasplook.trials.lerobot import export as export_module
