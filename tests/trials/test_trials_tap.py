@@ -40,6 +40,7 @@ def test_channels_round_trip(tmp_path):
     assert robot["program_ready"] is True
     (_, target), = rec.channel("target")
     assert target["rotvec"] == [0.0, 0.0, 0.0] and target["engaged"] is True  # the rotation held at engage
+    assert target["q_rad"] == [0.0] * 6  # the joint target sent (the LeRobot export's action)
     assert [e for _, e in rec.channel("events")] == [{"event": "engage", "reason": "button"},
                                                      {"event": "scale", "value": "3"}]
     assert rec.channel("detections")[0][1] == {"objects": [{"id": 1}]}

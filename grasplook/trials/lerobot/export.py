@@ -96,7 +96,7 @@ def _cameras(all_streams: list[SessionStreams], requested: tuple[str, ...] | Non
                 raise MissingStreamError(f"{streams.name}: camera(s) {', '.join(missing)} not recorded "
                                          f"(recorded: {recorded}; [[video]] record_rate_hz)")
         return requested
-    common = [c for c in all_streams[0].frames_t_s if all(c in s.frames_t_s for s in all_streams)]
+    common = sorted(c for c in all_streams[0].frames_t_s if all(c in s.frames_t_s for s in all_streams))
     left_out = sorted({c for s in all_streams for c in s.frames_t_s} - set(common))
     if left_out:
         notes.append(f"cameras {', '.join(left_out)} left out: not recorded in every session")

@@ -121,7 +121,8 @@ def test_successful_only_leaves_the_failed_trial_out(session, tmp_path):
 def test_engaged_and_session_episodes(session, tmp_path):
     engaged = export_lerobot([session.session_dir], tmp_path / "e", ExportOptions(episodes="engaged", cameras=()))
     assert engaged.episodes == 2 and reader.info(tmp_path / "e")["video_path"] is None
-    data, last_rows = reader.rows(tmp_path / "e"), [ep["dataset_to_index"] - 1 for ep in reader.episodes(tmp_path / "e")]
+    data = reader.rows(tmp_path / "e")
+    last_rows = [ep["dataset_to_index"] - 1 for ep in reader.episodes(tmp_path / "e")]
     np.testing.assert_array_equal(np.delete(data["teleop.flags"][:, 0], last_rows), 1.0)  # the last: released
     np.testing.assert_array_equal(data["teleop.flags"][last_rows, 0], 0.0)
     whole = export_lerobot([session.session_dir], tmp_path / "s", ExportOptions(episodes="session", task="demo"))
