@@ -9,8 +9,8 @@ operator: `plain` is bench/_plain_sender.py (normal priority, time.sleep pacing:
 own script does), `survey` is `grasplook mock haptic --motion survey --re-engage` (make
 demo's). Then reads the session recording: disengages by reason, host stalls (count, total,
 kinds), the disengages that are neither the operator's release nor a named host stall (the
-verdict: 0), the survey loops completed (one release each), and each process's CPU use from
-/health at the end.
+verdict: 0), the survey loops done whole (engaged for the loop's 13 s and released by the
+motion, no disengage on the way), and each process's CPU use from /health at the end.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from bench.bench_cycle import wait_for  # noqa: E402
 from grasplook.trials.reader import read_recording  # noqa: E402
 
 OPERATOR_REASONS = {"released"}
+SURVEY_ENGAGED_S = 13.0  # the survey motion holds the engage button 0.5 .. 13.5 s of its 14 s loop
 
 
 def analyze(session: Path) -> dict:
@@ -44,14 +45,20 @@ def analyze(session: Path) -> dict:
     unexplained = {r: n for r, n in reasons.items() if r not in OPERATOR_REASONS | {"host_stall", "shutdown"}}
     engaged_s = 0.0
     since = None
+    released_spans_s = []  # engaged spans the operator's release ended
     for t, m in events:
         if m.get("event") == "engage":
             since = t
         elif m.get("event") == "disengage" and since is not None:
-            engaged_s, since = engaged_s + t - since, None
+            engaged_s += t - since
+            if m.get("reason") in OPERATOR_REASONS:
+                released_spans_s.append(t - since)
+            since = None
     return {"session": str(session), "disengages": dict(reasons), "unexplained_disengages": unexplained,
             "engages": sum(1 for _, m in events if m.get("event") == "engage"),
             "engaged_s": round(engaged_s, 1),
+            # make demo's operator: a survey loop done without a disengage on the way
+            "whole_survey_loops": sum(1 for d in released_spans_s if d >= SURVEY_ENGAGED_S - 0.5),
             "host_stalls": len(stalls), "host_stall_s": round(sum(m["duration_s"] for m in stalls), 2),
             "host_stall_kinds": dict(collections.Counter(m.get("kind") for m in stalls)),
             "longest_host_stall_ms": round(max((m["duration_s"] for m in stalls), default=0.0) * 1e3, 1),
@@ -98,8 +105,8 @@ def run(args) -> dict:
                    "sender_says": sender_out.splitlines()[-1] if sender_out else None,
                    "daemon_host_stalls": final.get("host_stalls"), "processes": final.get("processes"),
                    "perception_frames": final["perception"].get("frames")})
-    if args.sender == "survey":
-        result["survey_loops_completed"] = result["disengages"].get("released", 0)
+    if args.sender != "survey":
+        del result["whole_survey_loops"]
     return result
 
 
