@@ -29,14 +29,16 @@ async def wait_until(predicate, timeout_s: float, what: str) -> None:
 async def engage(daemon, operator, path) -> None:
     """Release, press and play *path*: engaged at the end. Another host stall meanwhile (the
     suite's stall emulator, a shared host) is ridden through as an operator would: release,
-    press, go on (at most three more tries)."""
-    for _ in range(4):
+    press, go on. At the emulator's default severity (a stall every 2 s on average, and the
+    servo program re-arming after each) a second of play without one is a toss-up: at most ten
+    tries."""
+    for _ in range(10):
         await operator.release()
         await operator.play(path, 1.0)
         if daemon.health()["teleop"]["engaged"]:
             return
         assert daemon.disengages()[-1:] == ["host_stall"], daemon.disengages()
-    raise AssertionError(f"not engaged after four presses: {daemon.disengages()}")
+    raise AssertionError(f"not engaged after ten presses: {daemon.disengages()}")
 
 
 async def test_a_stalled_daemon_disengages_as_host_stall_and_waits_for_the_operator(daemon, tmp_path):

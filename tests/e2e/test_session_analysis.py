@@ -24,6 +24,26 @@ def expected_tcp(delta_haptic_m) -> np.ndarray:
     return start + SETTINGS.mapping.scale * np.asarray(SETTINGS.mapping.haptic2base_rotation) @ delta_haptic_m
 
 
+async def _make_up_after_host_stalls(daemon, twin, haptic, target, delta, tries=3):
+    """After a host stall disengaged the reach, the arm stopped short of the handle's target
+    (its following lag at that moment) and the re-engage, in clutch mode, kept it there: as an
+    operator watching the arm would, move the handle on by what is left. Only after a named
+    host stall: without one the arm must be on the target by itself."""
+    handle = tuple(float(v) for v in delta)
+    to_haptic = np.asarray(SETTINGS.mapping.haptic2base_rotation).T / SETTINGS.mapping.scale
+    for _ in range(tries):
+        if "host_stall" not in daemon.disengages():
+            break
+        left_m = target - np.asarray(twin.state["robot"]["tcp"][:3])
+        if np.linalg.norm(left_m) < 0.001:
+            break
+        start, step = handle, to_haptic @ left_m
+        await haptic.play(lambda u: tuple(a + b * u for a, b in zip(start, step)), 0.5)
+        handle = tuple(a + b for a, b in zip(start, step))
+        await haptic.play(lambda u: handle, 0.5)
+    return handle
+
+
 async def test_recorded_trial_analyses_into_tables_and_figures(tmp_path):
     daemon = start_daemon(tmp_path)
     try:
@@ -38,7 +58,8 @@ async def test_recorded_trial_analyses_into_tables_and_figures(tmp_path):
             await haptic.release()
             await haptic.play(lambda u: tuple(delta * u), 1.5)
             await haptic.play(lambda u: tuple(delta), 0.8)            # settle on the target
-            await haptic.play(lambda u: tuple(delta), 0.4, gripper=1.0)  # close: the grasp
+            handle = await _make_up_after_host_stalls(daemon, twin, haptic, target, delta)
+            await haptic.play(lambda u: handle, 0.4, gripper=1.0)     # close: the grasp
             haptic.close()
             assert (await twin.command("trial_stop", outcome="success"))["type"] == "ack"
         assert daemon.terminate() == 0

@@ -53,6 +53,13 @@ def test_wall_motion_pushes_down_and_releases_while_in():
     assert sideways.at(4.5)[0] == pytest.approx((-0.05, 0.0, 0.0))
 
 
+def _skipped_slots(rows, rate_hz):
+    """The slots a player skipped where it was paused (a host stall), from its packets' times."""
+    period = 1.0 / rate_hz
+    return sum(max(0.0, (b["t_s"] - a["t_s"]) / period - 1) for a, b in zip(rows, rows[1:])
+               if b["t_s"] - a["t_s"] > MAX_BEHIND_PERIODS * period)
+
+
 async def test_udp_replies_are_recorded_with_the_answered_packets_position(tmp_path):
     transport, port = await udp_server()
     log = ForceLog(tmp_path / "forces.csv")
@@ -63,7 +70,7 @@ async def test_udp_replies_are_recorded_with_the_answered_packets_position(tmp_p
         transport.close()
     rows = read_force_log(tmp_path / "forces.csv")
     assert list(rows[0]) == list(COLUMNS)
-    assert sent > 1900 and len(rows) >= 0.95 * sent
+    assert sent > 1900 - _skipped_slots(rows, 200.0) and len(rows) >= 0.95 * sent  # 10 s at 200 Hz
     for row in rows:
         assert row["fz_n"] == pytest.approx(max(0.0, -300.0 * (row["z_m"] + 0.04)), abs=1e-3)  # 6 decimals in the CSV
     assert max(r["fz_n"] for r in rows) == pytest.approx(300.0 * 0.03, rel=0.01)
@@ -107,7 +114,7 @@ def test_cli_records_forces_csv(tmp_path, capsys):
     port, status = asyncio.run(asyncio.wait_for(run_cli(), 30))
     assert status == 0
     rows = read_force_log(tmp_path / "f.csv")
-    assert len(rows) >= 450 and all(r["fz_n"] == 0.0 and not math.isnan(r["x_m"]) for r in rows)
+    assert len(rows) >= 450 - _skipped_slots(rows, 100.0) and all(r["fz_n"] == 0.0 and not math.isnan(r["x_m"]) for r in rows)
     assert "force replies recorded to" in capsys.readouterr().out
 
 
@@ -153,7 +160,7 @@ async def _play_against_a_disengaging_server(re_engage):
                                                                              local_addr=("127.0.0.1", 0))
     try:
         held = get_motion("hold")
-        motion = Motion("hold", 1.5, held.at)
+        motion = Motion("hold", 3.0, held.at)   # time to re-engage even between emulated host stalls
         await asyncio.wait_for(play(motion, "127.0.0.1", transport.get_extra_info("sockname")[1], rate_hz=200.0,
                                     re_engage=re_engage), 30)
     finally:
@@ -174,9 +181,12 @@ async def test_re_engage_releases_and_presses_again_after_the_server_disengaged(
     released = [i for i, p in enumerate(later) if not p.engaged]
     assert released == list(range(released[0], released[-1] + 1))     # one release
     held_off_s = later[released[-1] + 1].t_s - later[released[0]].t_s
-    # ~50 ms (longer only where a host stall froze the player meanwhile: at most 300 ms under
-    # `make test-stalls`), and never a burst of stale packets (at most MAX_BEHIND_PERIODS at once)
-    assert 0.045 <= held_off_s < 0.5
+    window = later[max(0, released[0] - 1):released[-1] + 2]
+    paused = any(b.t_s - a.t_s > 0.04 for a, b in zip(window, window[1:]))
+    # ~50 ms; where a host stall froze the player meanwhile (`make test-stalls`: at most 300 ms)
+    # the pause may have taken the place of part of it. Never a burst of stale packets (at most
+    # MAX_BEHIND_PERIODS at once).
+    assert (paused or held_off_s >= 0.045) and held_off_s < 0.5
     assert len(released) <= 0.05 * 200 + MAX_BEHIND_PERIODS + 1
 
 

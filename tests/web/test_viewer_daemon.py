@@ -79,6 +79,7 @@ class HapticSender(threading.Thread):
         self.address = (host, int(port))
         self.carry_on = carry_on
         self.stop_event = threading.Event()
+        self.re_presses = 0
 
     def run(self) -> None:
         from grasplook.haptic.force_reply import ReplyError
@@ -104,6 +105,7 @@ class HapticSender(threading.Thread):
             followed = followed or engaged
             if followed and not engaged and now >= release_until + 0.25 and self.carry_on():
                 release_until = now + 0.05
+                self.re_presses += 1
             position = (0.03 * math.sin(t * 2.0), 0.03 * math.cos(t * 2.0) - 0.03, 0.0)
             buttons = 1 if t > 0.1 and now >= release_until else 0  # the daemon engages on a press it has seen
             try:
@@ -150,10 +152,15 @@ def test_viewer_on_the_real_daemon(browser, screenshot, daemon):
     sender.start()
     try:
         q0 = browser.execute_script("return window.grasplookViewer.twin.state.robot.q")
-        moved = wait_for(browser, f"""(() => {{
-            const q = window.grasplookViewer.twin.state.robot.q, q0 = {json.dumps(q0)};
-            return q.some((v, i) => Math.abs(v - q0[i]) > 1e-3) && window.grasplookViewer.twin.state.teleop.engaged;
-        }})()""", 20)
+        try:
+            moved = wait_for(browser, f"""(() => {{
+                const q = window.grasplookViewer.twin.state.robot.q, q0 = {json.dumps(q0)};
+                return q.some((v, i) => Math.abs(v - q0[i]) > 1e-3) && window.grasplookViewer.twin.state.teleop.engaged;
+            }})()""", 20)
+        except AssertionError as exc:
+            log = daemon["log"].read_text(errors="replace")
+            raise AssertionError(f"{str(exc)[:400]}\ndisengages: {disengages_in(log)}\n"
+                                 f"sender re-presses: {sender.re_presses}\ndaemon log:\n{log[-3000:]}") from None
         assert moved, "the mock robot did not follow the haptic input"
         time.sleep(0.3)
         assert arm_pixels(screenshot("daemon-moving")) > 2000

@@ -175,9 +175,10 @@ async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", 
                     k = math.ceil((loop.time() - start) / period)
                     continue
                 position, gripper, buttons = motion.at(t)
+                now_s = time.monotonic()  # the sample's time: the buttons decided and the packet stamped at once
                 if hand is not None:
-                    buttons = hand.buttons(buttons, time.monotonic())
-                packet = HapticPacket(seq & 0xFFFFFFFF, time.monotonic(), position, gripper, buttons)
+                    buttons = hand.buttons(buttons, now_s)
+                packet = HapticPacket(seq & 0xFFFFFFFF, now_s, position, gripper, buttons)
                 seq += 1
                 k += 1
                 if udp is not None:
