@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "grasplook.trials.cli",        # analyze, replay
     "grasplook.calibration.cli",   # calibrate board|hand-eye
     "grasplook.integrations.cli",  # haptic-bridge, foxglove
+    "grasplook.twin.tls",          # tls make-cert
 )
 
 

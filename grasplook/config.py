@@ -102,6 +102,9 @@ class HapticSettings(_Section):
     tcp_port: int = Field(5006, ge=0, le=65535)
     stale_s: float = Field(0.1, gt=0.0, le=5.0)
     allowed_sources: tuple[str, ...] = ()
+    # Which input device may drive at start-up: the haptic endpoints, or a WebXR controller on
+    # the twin websocket (xr_input). The twin command select_input switches (haptic/tracker.py).
+    input_device: Literal["haptic", "xr"] = "haptic"
 
 
 class MappingSettings(_Section):
@@ -160,6 +163,40 @@ class TwinSettings(_Section):
     max_message_bytes: int = Field(65536, ge=256, le=16 * 1024 * 1024)
     command_rate_hz: float = Field(50.0, gt=0.0, le=1000.0)
     allowed_origins: tuple[str, ...] = ("http://127.0.0.1:8765", "http://localhost:8765")
+    # xr_input messages a client may send per second (their own bucket: a headset streams at 72-120 Hz).
+    input_rate_hz: float = Field(250.0, gt=0.0, le=2000.0)
+    # HTTPS + wss on the same port (WebXR needs a secure origin beyond localhost): PEM files.
+    tls_cert: str = ""
+    tls_key: str = ""
+
+    @model_validator(mode="after")
+    def _cert_and_key(self):
+        if bool(self.tls_cert) != bool(self.tls_key):
+            raise ValueError("tls_cert and tls_key go together: set both (grasplook tls make-cert) or neither")
+        for name in ("tls_cert", "tls_key"):
+            path = getattr(self, name)
+            if path and not Path(path).is_file():
+                raise ValueError(f"{name}: no such file: {path}")
+        return self
+
+    @property
+    def tls(self) -> bool:
+        return bool(self.tls_cert)
+
+
+class ViewerSettings(_Section):
+    """The browser viewer's VR view (docs/xr.md)."""
+
+    # Where the operator stands in VR: the point on the floor under the headset's starting
+    # position, robot base frame, m (z: the floor's height below the base, e.g. -0.75 for a table).
+    standing_offset_m: Vec3 = (0.0, -0.7, 0.0)
+
+    @field_validator("standing_offset_m")
+    @classmethod
+    def _near(cls, value):
+        if not _is_finite(value) or max(abs(v) for v in value) > 10.0:
+            raise ValueError("each coordinate must be finite and within 10 m of the base")
+        return value
 
 
 class SecuritySettings(_Section):
@@ -211,6 +248,7 @@ class Settings(_Section):
     workspace: WorkspaceSettings = WorkspaceSettings()
     force_feedback: ForceFeedbackSettings = ForceFeedbackSettings()
     twin: TwinSettings = TwinSettings()
+    viewer: ViewerSettings = ViewerSettings()
     security: SecuritySettings = SecuritySettings()
     logging: LoggingSettings = LoggingSettings()
     recording: RecordingSettings = RecordingSettings()

@@ -48,6 +48,7 @@ from grasplook.daemon.supervisor import Supervisor
 from grasplook.haptic.endpoints import HapticInput
 from grasplook.haptic.force_reply import ForceReply
 from grasplook.haptic.tracker import HapticTracker
+from grasplook.haptic.xr_input import XrInputGate
 from grasplook.io.ur.driver import RobotDriver
 from grasplook.kinematics import IKSolver, get_model, rotvec_to_rows
 from grasplook.kinematics.tcp import ToolCenterPoint
@@ -119,7 +120,7 @@ class Application:
         self.tcp2flange = tcp2flange
         self.tcp = ToolCenterPoint(model, s.robot.tcp2flange_m)
         self.control_rate_hz = s.robot.frequency_hz or model.rtde_rate_hz
-        self.tracker = HapticTracker(s.haptic.stale_s)
+        self.tracker = HapticTracker(s.haptic.stale_s, s.haptic.input_device)
         self.tap = RecordingTap(s.recording, self.session_id, self.tcp.pose)
         self.stalls.on_stall = lambda stall: self.tap.event(stall.end_s, stall.as_event())
         rate_hz = self.control_rate_hz
@@ -167,11 +168,14 @@ class Application:
             twin_clients=lambda: len(self.twin.clients), started_s=self.started_s,
             realtime=lambda: realtime.status(self.scheduling, self.gc_pauses), video=self.video,
             host_stalls=self.stalls.status, processes=CpuUse().status)
+        xr = XrInputGate(self.tracker, s.mapping.haptic2base_rotation, self._on_haptic)  # a VR controller
         commands = CommandDispatcher(control=self.control, mapper=self.mapper, trials=self.trials,
                                      record_event=self.tap.event, unlock_protective_stop=self._unlock_protective_stop,
-                                     resend_program=self.robot.resend_program)
+                                     resend_program=self.robot.resend_program, tracker=self.tracker)
         self.twin = TwinServer(s.twin, s.security, hello=self.views.hello, state=self.views.state,
-                               on_command=commands, health=self.views.health, metrics=lambda: render(self.registry))
+                               on_command=commands, health=self.views.health, metrics=lambda: render(self.registry),
+                               on_xr_input=lambda number, message: xr.handle(number, message, time.monotonic()),
+                               on_disconnect=xr.forget)
         self.twin.camera_ids = self.video.ids
 
     def _build_perception(self) -> None:
@@ -278,8 +282,9 @@ class Application:
         else:
             log.warning("perception off: %s", self.perception.status["reason"])
         sup.start()
-        return Endpoints(twin_url=f"ws://{s.twin.host}:{self.twin.port}/twin",
-                         health_url=f"http://{s.twin.host}:{self.twin.port}/health",
+        http = "https" if s.twin.tls else "http"
+        return Endpoints(twin_url=f"{self.twin.scheme}://{s.twin.host}:{self.twin.port}/twin",
+                         health_url=f"{http}://{s.twin.host}:{self.twin.port}/health",
                          haptic_udp=f"{s.haptic.udp_host}:{self.haptic.udp_port}",
                          haptic_tcp=f"{s.haptic.tcp_host}:{self.haptic.tcp_port}",
                          robot=f"{s.robot.host}:{s.robot.rtde_port}", mock_ports=mock_ports)

@@ -11,6 +11,9 @@ One `HapticTracker` owns the "current sample" the control loop reads. Rules:
   `duplicate` (equal) or `reordered` (behind).
 - A packet older than `stale_s` by the sender's own clock relative to the newest
   packet accepted from that source is dropped as `stale`.
+- One input device at a time: the haptic endpoints (sources ``udp:``/``tcp:``) or a WebXR
+  controller on the twin websocket (``xr:``). A packet from the device not selected is
+  dropped (`not_selected_input`); only `select()` (the twin's select_input) switches.
 """
 
 from __future__ import annotations
@@ -21,6 +24,13 @@ from dataclasses import dataclass
 from grasplook.haptic.packet import HapticPacket
 
 _HALF = 1 << 31
+INPUT_DEVICES = ("haptic", "xr")
+XR_SOURCE_PREFIX = "xr:"
+
+
+def input_device_of(source: str) -> str:
+    """"xr" for a twin-websocket controller source, "haptic" for the UDP/TCP endpoints."""
+    return "xr" if source.startswith(XR_SOURCE_PREFIX) else "haptic"
 
 
 def seq_after(a: int, b: int) -> bool:
@@ -37,18 +47,26 @@ class HapticSample:
 
 
 class HapticTracker:
-    def __init__(self, stale_s: float) -> None:
+    def __init__(self, stale_s: float, input_device: str = "haptic") -> None:
+        if input_device not in INPUT_DEVICES:
+            raise ValueError(f"input_device must be one of {INPUT_DEVICES}, not {input_device!r}")
         self.stale_s = stale_s
+        self.input_device = input_device
         self.latest: HapticSample | None = None
         self.accepted = 0
         self.dropped: Counter[str] = Counter()
+        self.last_drop: str | None = None  # the newest drop's reason
         self._last_seq: dict[str, int] = {}
 
     def drop(self, reason: str) -> None:
         self.dropped[reason] += 1
+        self.last_drop = reason
 
     def offer(self, packet: HapticPacket, source: str, now_s: float) -> HapticSample | None:
         """Accept or drop `packet`; return the new current sample when accepted."""
+        if input_device_of(source) != self.input_device:
+            self.drop("not_selected_input")
+            return None
         latest = self.latest
         if latest is not None and latest.source != source and now_s - latest.received_s < self.stale_s:
             self.drop("source_change")
@@ -65,6 +83,18 @@ class HapticTracker:
         self.latest = sample
         self.accepted += 1
         return sample
+
+    def select(self, input_device: str) -> bool:
+        """Let `input_device` drive from now on; True when that is a change. The current sample
+        is forgotten, so the control loop sees no fresh input (and disengages) until the new
+        device sends."""
+        if input_device not in INPUT_DEVICES:
+            raise ValueError(f"input device must be one of {', '.join(INPUT_DEVICES)}, not {input_device!r}")
+        if input_device == self.input_device:
+            return False
+        self.input_device = input_device
+        self.latest = None
+        return True
 
     def fresh(self, now_s: float) -> HapticSample | None:
         """The current sample if it arrived within `stale_s`, else None."""

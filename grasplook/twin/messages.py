@@ -19,6 +19,7 @@ PROTOCOL_VERSION = 1
 MessageId = Union[Annotated[str, Field(max_length=64)], int, None]
 Axis = Literal["x", "y", "z"]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+Metres = Annotated[float, Field(allow_inf_nan=False, ge=-10.0, le=10.0)]  # the haptic packet's position_range
 
 
 class _Message(BaseModel):
@@ -36,6 +37,22 @@ class Auth(_Message):
     type: Literal["auth"]
     id: MessageId = None
     token: Annotated[str, Field(max_length=256)]
+
+
+class XrInput(_Message):
+    """One sample of a WebXR controller used as the input device (docs/xr.md): the same fields as
+    the haptic packet (grasplook/haptic/packet.py), with the position in the robot **base** frame.
+    It enters the same tracker and control step as a UDP/TCP packet (grasplook/haptic/xr_input.py)."""
+
+    type: Literal["xr_input"]
+    id: MessageId = None
+    token: Annotated[str, Field(max_length=256)] | None = None
+    seq: Annotated[int, Field(ge=0, le=0xFFFFFFFF, strict=True)]
+    t: Finite = Field(description="the sender's monotonic clock, s (any epoch)")
+    position_m: tuple[Metres, Metres, Metres] = Field(description="controller grip, base frame, m")
+    gripper: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = Field(
+        description="trigger: 0 open ... 1 closed")
+    engage: Annotated[bool, Field(strict=True)] = Field(description="the dead-man (grip/squeeze) is held")
 
 
 class _Command(_Message):
@@ -116,6 +133,14 @@ class ResendProgramCommand(_Command):
     command: Literal["resend_program"]
 
 
+class SelectInputCommand(_Command):
+    """Which input device drives: the haptic endpoints or a WebXR controller (xr_input). Switching
+    disengages; the new device must then show a release and a press."""
+
+    command: Literal["select_input"]
+    value: Literal["haptic", "xr"]
+
+
 class DeadmanCommand(_Command):
     """Hold-to-move for `grasplook calibrate hand-eye` with `[calibration] deadman = "twin"`:
     the arm moves while this arrives at least every `deadman_timeout_s`. The daemon rejects it."""
@@ -126,17 +151,18 @@ class DeadmanCommand(_Command):
 Command = Annotated[
     Union[StopCommand, EngageCommand, DisengageCommand, SetScaleCommand, SetLocksCommand, SetModeCommand,
           CameraCommand, TrialLabelsCommand, TrialStartCommand, TrialStopCommand, TrialOutcomeCommand,
-          UnlockProtectiveStopCommand, ResendProgramCommand, DeadmanCommand],
+          UnlockProtectiveStopCommand, ResendProgramCommand, DeadmanCommand, SelectInputCommand],
     Field(discriminator="command"),
 ]
 COMMAND_NAMES = ("stop", "engage", "disengage", "set_scale", "set_locks", "set_mode", "camera",
                  "trial_labels", "trial_start", "trial_stop", "trial_outcome", "unlock_protective_stop",
-                 "resend_program", "deadman")
+                 "resend_program", "deadman", "select_input")
 # Commands anyone may send; everything else needs control when a token is configured.
 READ_ONLY_COMMANDS = frozenset({"stop", "camera"})
 
 _COMMAND = TypeAdapter(Command)
-_BY_TYPE: dict[str, TypeAdapter[Any]] = {"ping": TypeAdapter(Ping), "auth": TypeAdapter(Auth)}
+_BY_TYPE: dict[str, TypeAdapter[Any]] = {"ping": TypeAdapter(Ping), "auth": TypeAdapter(Auth),
+                                         "xr_input": TypeAdapter(XrInput)}
 
 
 class MessageError(ValueError):
@@ -166,12 +192,13 @@ def parse_client_message(text: str | bytes):
             return _COMMAND.validate_python(data)
         adapter = _BY_TYPE.get(kind) if isinstance(kind, str) else None  # a list or object is unhashable
         if adapter is None:
-            raise MessageError("bad_message", f"unknown message type {kind!r}; expected command, ping or auth",
-                               message_id)
+            raise MessageError("bad_message", f"unknown message type {kind!r}; "
+                               "expected command, ping, auth or xr_input", message_id)
         return adapter.validate_python(data)
     except ValidationError as exc:
         first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"][1:] if not str(p).startswith("function")) or "message"
+        loc = first["loc"][1:] if kind == "command" else first["loc"]  # a command's first part is its tag
+        where = ".".join(str(p) for p in loc if not str(p).startswith("function")) or "message"
         raise MessageError("bad_message", f"{where}: {first['msg']}", message_id) from None
 
 
@@ -216,6 +243,17 @@ class CameraInfo(_Message):
     reason: str | None = None
 
 
+class ViewerInfo(_Message):
+    standing_offset_m: tuple[float, float, float] = Field(
+        description="the VR operator's standing point on the floor, base frame, m ([viewer])")
+
+
+class InputInfo(_Message):
+    device: Literal["haptic", "xr"] = Field(description="the input device that may drive now (select_input)")
+    stale_s: float = Field(description="an input stream silent this long disengages, s ([haptic] stale_s)")
+    rate_hz: float = Field(description="xr_input messages accepted per second per client ([twin] input_rate_hz)")
+
+
 class Hello(_Message):
     type: Literal["hello"]
     protocol: int
@@ -228,6 +266,8 @@ class Hello(_Message):
     workspace: WorkspaceInfo
     control: ControlInfo
     cameras: list[CameraInfo] = []
+    viewer: ViewerInfo | None = None
+    input: InputInfo | None = None
 
 
 class RobotTwin(_Message):
@@ -265,6 +305,7 @@ class TeleopTwin(_Message):
         description="why the arm is not following (null when following or not engaged)")
     following_error_m: Finite = Field(ge=0.0, description="distance from the operator's target to the commanded "
                                                           "tool, m (0 when not engaged)")
+    input: Literal["haptic", "xr"] = Field("haptic", description="the input device that may drive (select_input)")
 
 
 class ObjectTwin(_Message):
@@ -310,6 +351,19 @@ class ErrorReply(_Message):
     message: str
 
 
+class XrFeedback(_Message):
+    """The answer to an accepted xr_input: the force reply of the haptic path (docs/protocol.md,
+    Force reply) for the controller's vibration. A dropped xr_input gets an error instead."""
+
+    type: Literal["xr_feedback"]
+    seq: int = Field(description="the answered xr_input's seq")
+    force_n: list[float] = Field(min_length=3, max_length=3, description="force on the hand, base frame, N")
+    gripper_n: float
+    engaged: bool
+    following: bool
+    clamped: bool
+
+
 class Pong(_Message):
     type: Literal["pong"]
     id: MessageId = None
@@ -317,10 +371,11 @@ class Pong(_Message):
     server_t: float
 
 
-SERVER_MESSAGES = (Hello, State, Ack, ErrorReply, Pong)
+SERVER_MESSAGES = (Hello, State, Ack, ErrorReply, Pong, XrFeedback)
 CLIENT_MESSAGES = (Ping, Auth, StopCommand, EngageCommand, DisengageCommand, SetScaleCommand, SetLocksCommand,
                    SetModeCommand, CameraCommand, TrialLabelsCommand, TrialStartCommand, TrialStopCommand,
-                   TrialOutcomeCommand, UnlockProtectiveStopCommand, ResendProgramCommand, DeadmanCommand)
+                   TrialOutcomeCommand, UnlockProtectiveStopCommand, ResendProgramCommand, DeadmanCommand,
+                   SelectInputCommand, XrInput)
 
 
 def json_schema() -> dict:

@@ -14,8 +14,10 @@ from __future__ import annotations
 import asyncio
 import collections
 import hmac
+import itertools
 import json
 import logging
+import ssl
 import time
 from dataclasses import dataclass, field
 from http import HTTPStatus
@@ -29,13 +31,15 @@ from websockets.http11 import Request, Response
 
 from grasplook import aio
 from grasplook.config import SecuritySettings, TwinSettings
-from grasplook.twin.messages import READ_ONLY_COMMANDS, Auth, MessageError, Ping, parse_client_message
+from grasplook.twin.messages import READ_ONLY_COMMANDS, Auth, MessageError, Ping, XrInput, parse_client_message
 
 log = logging.getLogger("grasplook.twin")
 
 TWIN_PATH = "/twin"
 
 CommandHandler = Callable[[Any], "str | None"]  # returns an error text to reject, None to accept
+# (client id, XrInput) -> the reply (xr_feedback, or an error dict); the spine feeds the haptic tracker.
+XrInputHandler = Callable[[int, Any], "dict | None"]
 
 
 @dataclass
@@ -61,13 +65,20 @@ class _Client:
     stats: ClientStats = field(default_factory=ClientStats)
     bucket: float = 0.0
     bucket_t: float = 0.0
+    input_bucket: float = 0.0   # xr_input messages have a bucket of their own (twin.input_rate_hz)
+    input_bucket_t: float = 0.0
+    number: int = 0             # this connection's id (the xr_input source name)
 
 
 class TwinServer:
     def __init__(self, settings: TwinSettings, security: SecuritySettings, *, hello: Callable[[bool], dict],
                  state: Callable[[], dict], on_command: CommandHandler, health: Callable[[], dict],
-                 metrics: Callable[[], tuple[bytes, str]]) -> None:
+                 metrics: Callable[[], tuple[bytes, str]], on_xr_input: XrInputHandler | None = None,
+                 on_disconnect: Callable[[int], None] | None = None) -> None:
         self.settings = settings
+        self._on_xr_input = on_xr_input
+        self._on_disconnect = on_disconnect
+        self._numbers = itertools.count(1)
         self._token = security.control_token
         self._hello = hello
         self._state = state
@@ -89,14 +100,27 @@ class TwinServer:
                          "rate_limited": 0, "rejected": 0, "too_large": 0, "connections_refused": 0, "state_errors": 0}
 
     # --- lifecycle ---------------------------------------------------------------------
+    @property
+    def scheme(self) -> str:
+        """"wss" with [twin] tls_cert / tls_key set, else "ws" (https / http for the same port)."""
+        return "wss" if self.settings.tls else "ws"
+
+    def _ssl_context(self) -> ssl.SSLContext | None:
+        if not self.settings.tls:
+            return None
+        context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+        context.minimum_version = ssl.TLSVersion.TLSv1_2
+        context.load_cert_chain(self.settings.tls_cert, self.settings.tls_key)  # ssl.SSLError / OSError: bad files
+        return context
+
     async def start(self) -> None:
         self._server = await serve(self._handle, self.settings.host, self.settings.port,
-                                   process_request=self._process_request,
+                                   process_request=self._process_request, ssl=self._ssl_context(),
                                    max_size=self.settings.max_message_bytes, max_queue=16,
                                    write_limit=2 ** 16, ping_interval=20, ping_timeout=20,
                                    close_timeout=1.0, compression=None, server_header="grasplook")
         self.port = next(iter(self._server.sockets)).getsockname()[1]
-        log.info("twin websocket on ws://%s:%d%s", self.settings.host, self.port, TWIN_PATH)
+        log.info("twin websocket on %s://%s:%d%s", self.scheme, self.settings.host, self.port, TWIN_PATH)
 
     async def close(self) -> None:
         server, self._server = self._server, None
@@ -144,7 +168,9 @@ class TwinServer:
             await connection.close(1008, "the twin websocket is at /twin")
             return
         client = _Client(connection, collections.deque(maxlen=self.settings.queue_size), authorized=not self._token,
-                         bucket=self.settings.command_rate_hz, bucket_t=time.monotonic())
+                         bucket=self.settings.command_rate_hz, bucket_t=time.monotonic(),
+                         input_bucket=self.settings.input_rate_hz, input_bucket_t=time.monotonic(),
+                         number=next(self._numbers))
         await connection.send(json.dumps(self._hello(client.authorized)))
         self.clients.add(client)
         sender = asyncio.create_task(self._send_loop(client), name="twin-sender")
@@ -163,6 +189,8 @@ class TwinServer:
             self.clients.discard(client)
             self._camera_viewers.subtract(client.cameras)
             sender.cancel()
+            if self._on_disconnect is not None:
+                self._on_disconnect(client.number)
 
     async def _send_loop(self, client: _Client) -> None:
         try:
@@ -199,18 +227,33 @@ class TwinServer:
         client.bucket -= 1.0
         return True
 
+    def _input_rate_ok(self, client: _Client) -> bool:
+        now = time.monotonic()
+        rate = self.settings.input_rate_hz
+        client.input_bucket = min(rate, client.input_bucket + (now - client.input_bucket_t) * rate)
+        client.input_bucket_t = now
+        if client.input_bucket < 1.0:
+            return False
+        client.input_bucket -= 1.0
+        return True
+
     def _token_ok(self, token: str | None) -> bool:
         return bool(self._token) and token is not None and hmac.compare_digest(token.encode(), self._token.encode())
 
     def _receive(self, client: _Client, frame: str | bytes) -> dict | None:
-        if not self._rate_ok(client):
-            self.counters["rate_limited"] += 1
-            return _error(None, "rate_limited", f"more than {self.settings.command_rate_hz:g} messages per second")
         try:
             message = parse_client_message(frame)
         except MessageError as exc:
+            if not self._rate_ok(client):
+                self.counters["rate_limited"] += 1
+                return _error(None, "rate_limited", f"more than {self.settings.command_rate_hz:g} messages per second")
             self.counters[exc.code] += 1
             return _error(exc.message_id, exc.code, str(exc))
+        if isinstance(message, XrInput):
+            return self._xr_input(client, message)
+        if not self._rate_ok(client):
+            self.counters["rate_limited"] += 1
+            return _error(None, "rate_limited", f"more than {self.settings.command_rate_hz:g} messages per second")
         if isinstance(message, Ping):
             return {"type": "pong", "id": message.id, "client_t": message.client_t, "server_t": time.monotonic()}
         if isinstance(message, Auth):
@@ -236,6 +279,23 @@ class TwinServer:
             client.stats.rejected += 1
             return _error(message.id, "rejected", problem)
         return {"type": "ack", "id": message.id, "command": message.command}
+
+    def _xr_input(self, client: _Client, message: XrInput) -> dict | None:
+        """A controller sample: needs control, like every command that moves the arm."""
+        if not self._input_rate_ok(client):
+            self.counters["rate_limited"] += 1
+            return _error(message.id, "rate_limited", f"more than {self.settings.input_rate_hz:g} xr_input per second")
+        if not (client.authorized or self._token_ok(message.token)):
+            self.counters["unauthorized"] += 1
+            return _error(message.id, "unauthorized", "xr_input needs control: send auth with the token")
+        if self._on_xr_input is None:
+            self.counters["rejected"] += 1
+            return _error(message.id, "rejected", "this server takes no xr_input")
+        reply = self._on_xr_input(client.number, message)
+        if reply is not None and reply.get("type") == "error":
+            self.counters["rejected"] += 1
+            reply["id"] = message.id
+        return reply
 
     # --- broadcast ---------------------------------------------------------------------
     def broadcast_state(self) -> None:

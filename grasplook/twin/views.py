@@ -68,10 +68,14 @@ class DaemonViews:
 
     def hello(self, authorized: bool) -> dict:
         s = self.settings
-        return build_hello(session_id=self.session_id, model=self.model, tcp2flange_m=s.robot.tcp2flange_m,
-                           twin_hz=s.twin.rate_hz, control_hz=self.control_hz, workspace=self.workspace,
-                           token_required=bool(s.security.control_token), authorized=authorized,
-                           cameras=self.video.cameras() if self.video is not None else [])
+        hello = build_hello(session_id=self.session_id, model=self.model, tcp2flange_m=s.robot.tcp2flange_m,
+                            twin_hz=s.twin.rate_hz, control_hz=self.control_hz, workspace=self.workspace,
+                            token_required=bool(s.security.control_token), authorized=authorized,
+                            cameras=self.video.cameras() if self.video is not None else [])
+        hello["viewer"] = {"standing_offset_m": list(s.viewer.standing_offset_m)}
+        hello["input"] = {"device": self.tracker.input_device, "stale_s": s.haptic.stale_s,
+                          "rate_hz": s.twin.input_rate_hz}
+        return hello
 
     def state(self) -> dict:
         now = time.monotonic()
@@ -79,6 +83,7 @@ class DaemonViews:
         tcp_pose = None if state is None else self.tcp.pose(state.q_rad)
         robot = robot_twin(state, self.robot.connected, self.gripper.state if self.gripper else None, tcp_pose)
         teleop = self.control.status()
+        teleop["input"] = self.tracker.input_device
         if self.force is not None:
             teleop["force"] = self.force.status()
         return build_state(now, robot, teleop, self.perception.objects(now), self.perception.status,
