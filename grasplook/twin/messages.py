@@ -246,6 +246,8 @@ class CameraInfo(_Message):
 class ViewerInfo(_Message):
     standing_offset_m: tuple[float, float, float] = Field(
         description="the VR operator's standing point on the floor, base frame, m ([viewer])")
+    class_size_m: dict[str, tuple[float, float]] = Field(
+        {}, description="each class's real height and width, m (vision/classes.py): the viewer's 3D models")
 
 
 class InputInfo(_Message):

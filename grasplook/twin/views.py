@@ -13,7 +13,7 @@ from grasplook import __version__
 from grasplook.kinematics.models import URModel
 from grasplook.twin.messages import PROTOCOL_VERSION
 from grasplook.twin.state import build_state, robot_twin
-from grasplook.vision.classes import CLASS_NAMES
+from grasplook.vision.classes import CLASS_NAMES, CLASS_SIZE_M
 
 
 def build_hello(*, session_id: str, model: URModel, tcp2flange_m: Sequence[float], twin_hz: float,
@@ -72,7 +72,8 @@ class DaemonViews:
                             twin_hz=s.twin.rate_hz, control_hz=self.control_hz, workspace=self.workspace,
                             token_required=bool(s.security.control_token), authorized=authorized,
                             cameras=self.video.cameras() if self.video is not None else [])
-        hello["viewer"] = {"standing_offset_m": list(s.viewer.standing_offset_m)}
+        hello["viewer"] = {"standing_offset_m": list(s.viewer.standing_offset_m),
+                           "class_size_m": {name: list(size) for name, size in CLASS_SIZE_M.items()}}
         hello["input"] = {"device": self.tracker.input_device, "stale_s": s.haptic.stale_s,
                           "rate_hz": s.twin.input_rate_hz}
         return hello

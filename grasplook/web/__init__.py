@@ -25,6 +25,8 @@ STATIC_FILES: dict[str, tuple[str, str]] = {
     "/connection.js": ("connection.js", "text/javascript; charset=utf-8"),
     "/kinematics.js": ("kinematics.js", "text/javascript; charset=utf-8"),
     "/scene.js": ("scene.js", "text/javascript; charset=utf-8"),
+    "/models.js": ("models.js", "text/javascript; charset=utf-8"),
+    "/xr.js": ("xr.js", "text/javascript; charset=utf-8"),
     "/vendor/three.bundle.min.js": ("vendor/three.bundle.min.js", "text/javascript; charset=utf-8"),
     "/vendor/LICENSE-three.txt": ("vendor/LICENSE-three.txt", "text/plain; charset=utf-8"),
 }

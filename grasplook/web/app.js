@@ -12,9 +12,11 @@ import { linkFrames, positionOf, tcp2base } from "./kinematics.js";
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(window.location.search);
 const cameraMode = params.get("mode") === "camera";
-document.body.dataset.mode = cameraMode ? "camera" : "twin";
+const xrMode = params.get("mode") === "xr";   // the headset's page: the scene and the Enter VR button
+document.body.dataset.mode = cameraMode ? "camera" : xrMode ? "xr" : "twin";
 const twin = new TwinConnection(defaultTwinUrl(window.location));
 let scene = null;
+let xr = null;
 let sceneError = null;
 let objectLabel = (obj) => `${obj.class} ${obj.score}`;
 let classColors = {};
@@ -24,6 +26,7 @@ if (!cameraMode) {
     objectLabel = module.objectLabel;
     classColors = module.CLASS_COLORS;
     scene = new module.TwinScene($("view"));      // throws without WebGL
+    xr = await setUpXr(scene);
   } catch (err) {
     sceneError = String(err);
     console.error("3D view unavailable:", err);
@@ -32,7 +35,7 @@ if (!cameraMode) {
 }
 
 window.grasplookViewer = {
-  twin, scene, sceneError, fk: { linkFrames, positionOf, tcp2base },
+  twin, scene, xr, sceneError, fk: { linkFrames, positionOf, tcp2base },
   lastReply: null, replies: [], cameraMode,
   cameraFrames: {},   // camera id -> frames shown
   cameraAges: {},     // camera id -> age of the frame shown when last checked, s
@@ -51,6 +54,7 @@ twin.addEventListener("hello", (event) => {
   const hello = event.detail;
   $("robot-model").textContent = `${hello.robot_model} · ${hello.server || ""}`;
   if (scene) scene.configure(hello);
+  if (xr) xr.configure(hello);
   configureCameras(hello.cameras || []);
   const control = hello.control || {};
   $("token").placeholder = control.token_required ? "required for scale, locks, mode, engage" : "not needed (no token configured)";
@@ -224,6 +228,7 @@ twin.addEventListener("frame", (event) => {
   const wanted = panelCamera();
   if (wanted !== null && frame.id !== wanted) return;
   show("panel", frame);
+  if (xr) xr.showFrame(frame, twin.frameAgeS(frame));
   $("camera-none").hidden = true;
 });
 $("camera-enabled").addEventListener("change", async (event) => {
@@ -264,5 +269,33 @@ $("locks").addEventListener("change", () => {
   const axes = [...$("locks").querySelectorAll("input:checked")].map((box) => box.value);
   send("set_locks", { axes });
 });
+
+// ---- VR (xr.js, docs/xr.md) ------------------------------------------------------
+
+async function setUpXr(twinScene) {
+  const module = await import("./xr.js");
+  const view = new module.XrView(twinScene, twin);
+  const button = $("enter-vr");
+  let reason = module.xrUnavailableReason();
+  if (reason === null && !(await navigator.xr.isSessionSupported("immersive-vr"))) {
+    reason = "no VR headset: this browser's WebXR offers no immersive-vr session";
+  }
+  $("xr-reason").textContent = reason || "";
+  button.disabled = reason !== null;
+  button.title = reason || "show the twin in the headset";
+  view.addEventListener("change", () => { button.textContent = view.presenting ? "Exit VR" : "Enter VR"; });
+  button.addEventListener("click", async () => {
+    try {
+      if (view.presenting) view.stop(); else await view.start();
+    } catch (err) {
+      $("xr-reason").textContent = `VR session failed: ${err}`;
+    }
+  });
+  $("xr-drive").addEventListener("change", async (event) => {
+    showReply(await view.setDrive(event.target.checked, $("token").value));
+    event.target.checked = view.drive;
+  });
+  return view;
+}
 
 twin.start();

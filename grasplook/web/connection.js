@@ -2,7 +2,8 @@
 //
 // Events (EventTarget): "status" {detail: "connecting"|"connected"|"closed"},
 // "hello", "state", "reply" (ack/error with our id), "error" (error without our id),
-// "frame" {detail: a video frame, see parseVideoFrame}, "rtt" {detail: seconds}.
+// "frame" {detail: a video frame, see parseVideoFrame}, "rtt" {detail: seconds},
+// "xr_feedback" (the answer to an xr_input).
 
 export const VIDEO_MAGIC = "GLV1";
 export const VIDEO_HEADER_BYTES = 22;
@@ -155,6 +156,9 @@ export class TwinConnection extends EventTarget {
         }
         break;
       }
+      case "xr_feedback":
+        this.dispatchEvent(new CustomEvent("xr_feedback", { detail: msg }));
+        break;
       default:
         break;  // newer servers may add message types
     }
@@ -184,6 +188,13 @@ export class TwinConnection extends EventTarget {
       this._pending.set(id, { resolve, timer });
       this._ws.send(JSON.stringify({ ...message, id }));
     });
+  }
+
+  // Fire and forget (xr_input at the headset's frame rate): false when not connected.
+  send(message) {
+    if (!this._ws || this._ws.readyState !== WebSocket.OPEN) return false;
+    this._ws.send(JSON.stringify(message));
+    return true;
   }
 
   command(name, fields = {}, token = "") {

@@ -10,6 +10,7 @@ import {
   Scene, SphereGeometry, Sprite, SpriteMaterial, Vector3, WebGLRenderer, AxesHelper,
 } from "./vendor/three.bundle.min.js";
 import { linkFrames, multiply, positionOf, translation } from "./kinematics.js";
+import { instrumentModel } from "./models.js";
 
 const ARM_COLOR = 0xff8c1a;      // orange links: the tests look for this colour
 const JOINT_COLOR = 0x3a4a5c;
@@ -80,6 +81,11 @@ export class TwinScene {
     container.appendChild(this.renderer.domElement);
     this.scene = new Scene();
     this.scene.background = new Color(0x1b222c);
+    // Everything of the twin lives in `world`, in the base frame. Identity on the flat screen;
+    // in VR, xr.js sets it to base -> WebXR local-floor (docs/xr.md).
+    this.world = new Group();
+    this.world.name = "base-frame";
+    this.scene.add(this.world);
     this.camera = new PerspectiveCamera(45, 1, 0.01, 20);
     this.camera.up.set(0, 0, 1);                 // base frame: Z up
     this.camera.position.set(0.9, -0.9, 0.7);
@@ -91,32 +97,34 @@ export class TwinScene {
     this.scene.add(new AmbientLight(0xffffff, 0.55));
     const sun = new DirectionalLight(0xffffff, 1.6);
     sun.position.set(1, -1.5, 2.5);
-    this.scene.add(sun);
+    this.world.add(sun);
 
     const grid = new GridHelper(2, 20, 0x56657a, 0x2c3644);
     grid.rotation.x = Math.PI / 2;               // GridHelper lies in XZ; the floor is XY
-    this.scene.add(grid);
-    this.scene.add(new AxesHelper(0.15));        // base frame: X red, Y green, Z blue
+    this.world.add(grid);
+    this.world.add(new AxesHelper(0.15));        // base frame: X red, Y green, Z blue
 
     this.arm = new Group();
-    this.scene.add(this.arm);
+    this.world.add(this.arm);
     this.linkMeshes = [];
     this.jointMeshes = [];
     this.armMaterial = new MeshStandardMaterial({ color: ARM_COLOR, roughness: 0.5, metalness: 0.1 });
     this.jointMaterial = new MeshStandardMaterial({ color: JOINT_COLOR, roughness: 0.6 });
     this.gripper = this._makeGripper();
-    this.scene.add(this.gripper);
+    this.world.add(this.gripper);
 
     this.target = new Mesh(new SphereGeometry(0.018, 20, 12),
       new MeshBasicMaterial({ color: TARGET_COLOR, transparent: true, opacity: 0.85 }));
     this.target.visible = false;
-    this.scene.add(this.target);
+    this.world.add(this.target);
     this.forceArrow = this._makeArrow(FORCE_COLOR);
-    this.scene.add(this.forceArrow.group);
+    this.world.add(this.forceArrow.group);
 
     this.workspace = new Group();
-    this.scene.add(this.workspace);
+    this.world.add(this.workspace);
     this.objects = new Map();   // id -> {group, label}
+    this.classSizes = {};       // class -> [height, width], m (hello.viewer.class_size_m)
+    this.presenting = false;    // in an immersive session xr.js draws every XR frame
     this.kinematics = null;
     this.framesRendered = 0;
     this.lastJointPositions = [];
@@ -128,6 +136,7 @@ export class TwinScene {
     this._resize();
     window.addEventListener("resize", () => this._resize());
     const loop = () => {
+      if (this.presenting) { requestAnimationFrame(loop); return; }   // the XR loop draws
       this.controls.update();   // damping: emits "change" while the camera still glides
       if (this.dirty) {
         this.dirty = false;
@@ -167,6 +176,7 @@ export class TwinScene {
   // hello.kinematics and hello.workspace: rebuild the arm's meshes and the workspace.
   configure(hello) {
     this.kinematics = hello.kinematics;
+    this.classSizes = (hello.viewer && hello.viewer.class_size_m) || {};
     this._lastKey = null;
     this.dirty = true;
     for (const mesh of [...this.linkMeshes, ...this.jointMeshes]) this.arm.remove(mesh);
@@ -290,14 +300,13 @@ export class TwinScene {
       const color = CLASS_COLORS[obj.class] || 0xffffff;
       if (!entry) {
         const group = new Group();
-        const marker = new Mesh(new CylinderGeometry(0.012, 0.012, 0.06, 16),
-          new MeshStandardMaterial({ color, emissive: color, emissiveIntensity: 0.35 }));
-        marker.rotation.x = Math.PI / 2;         // upright along base Z
-        group.add(marker);
+        const size = this.classSizes[obj.class] || [0.06, 0.024];
+        group.add(instrumentModel(obj.class, size, color));   // real size, upright along base Z
+        group.userData.class = obj.class;
         const label = labelSprite("", color);
-        label.position.set(0.02, 0, 0.04);
+        label.position.set(size[1] / 2 + 0.01, 0, size[0] / 2 + 0.01);
         group.add(label);
-        this.scene.add(group);
+        this.world.add(group);
         entry = { group, label };
         this.objects.set(obj.id, entry);
       }
