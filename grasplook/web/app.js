@@ -224,11 +224,11 @@ if (!cameraMode) shown.set("panel", { img: $("camera"), age: $("camera-age"), fr
 twin.addEventListener("frame", (event) => {
   const frame = event.detail;
   if (cameraMode) { show(frame.id, frame); return; }
-  if (!$("camera-enabled").checked) return;
   const wanted = panelCamera();
   if (wanted !== null && frame.id !== wanted) return;
+  if (xr && xr.presenting) xr.showFrame(frame, twin.frameAgeS(frame));   // the panel in the VR scene
+  if (!$("camera-enabled").checked) return;
   show("panel", frame);
-  if (xr) xr.showFrame(frame, twin.frameAgeS(frame));
   $("camera-none").hidden = true;
 });
 $("camera-enabled").addEventListener("change", async (event) => {
@@ -286,7 +286,9 @@ async function setUpXr(twinScene) {
   view.addEventListener("change", () => { button.textContent = view.presenting ? "Exit VR" : "Enter VR"; });
   button.addEventListener("click", async () => {
     try {
-      if (view.presenting) view.stop(); else await view.start();
+      if (view.presenting) { view.stop(); return; }
+      await view.start();
+      if (!twin.wantCameras.has(panelCamera())) twin.setCamera(true, panelCamera());   // the VR camera panel
     } catch (err) {
       $("xr-reason").textContent = `VR session failed: ${err}`;
     }

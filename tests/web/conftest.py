@@ -32,7 +32,9 @@ def browser():
                  "--disable-dev-shm-usage",
                  # WebGL on the CPU (SwiftShader): Chromium no longer falls back to it silently.
                  "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                 "--window-size=1280,800", f"--user-data-dir={profile}"):
+                 "--window-size=1280,800", f"--user-data-dir={profile}",
+                 # a LAN-style name for the daemon on loopback: not a secure context (tests/web/test_xr.py)
+                 "--host-resolver-rules=MAP lan-cell.test 127.0.0.1"):
         options.add_argument(flag)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))

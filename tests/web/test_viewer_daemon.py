@@ -33,6 +33,11 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.fixture
 def daemon(tmp_path):
+    yield from run_daemon(tmp_path)
+
+
+def run_daemon(tmp_path, **extra_env):
+    """serve --mock on free ports; yields the ready file's endpoints plus "log" and "proc"."""
     pytest.importorskip("grasplook.daemon.app", reason="the daemon (grasplook/daemon/app.py) is not there yet")
     port = free_port()
     ready = tmp_path / "ready.json"
@@ -42,7 +47,7 @@ def daemon(tmp_path):
                GRASPLOOK_HAPTIC__UDP_PORT="0", GRASPLOOK_HAPTIC__TCP_PORT="0",
                GRASPLOOK_ROBOT__RTDE_PORT="0", GRASPLOOK_ROBOT__SCRIPT_PORT="0",
                GRASPLOOK_ROBOT__DASHBOARD_PORT="0", GRASPLOOK_GRIPPER__PORT="0",
-               GRASPLOOK_RECORDING__DIRECTORY=str(tmp_path / "sessions"))
+               GRASPLOOK_RECORDING__DIRECTORY=str(tmp_path / "sessions"), **extra_env)
     log_path = tmp_path / "daemon.log"
     with log_path.open("w") as log:
         proc = subprocess.Popen([sys.executable, "-m", "grasplook", "serve", "--mock", "--ready-file", str(ready)],
