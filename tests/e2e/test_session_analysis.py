@@ -38,9 +38,9 @@ async def _make_up_after_host_stalls(daemon, twin, haptic, target, delta, tries=
         if np.linalg.norm(left_m) < 0.001:
             break
         start, step = handle, to_haptic @ left_m
-        await haptic.play(lambda u: tuple(a + b * u for a, b in zip(start, step)), 0.5)
+        await haptic.play(lambda u, start=start, step=step: tuple(a + b * u for a, b in zip(start, step)), 0.5)
         handle = tuple(a + b for a, b in zip(start, step))
-        await haptic.play(lambda u: handle, 0.5)
+        await haptic.play(lambda u, end=handle: end, 0.5)
     return handle
 
 

@@ -114,7 +114,8 @@ def test_cli_records_forces_csv(tmp_path, capsys):
     port, status = asyncio.run(asyncio.wait_for(run_cli(), 30))
     assert status == 0
     rows = read_force_log(tmp_path / "f.csv")
-    assert len(rows) >= 450 - _skipped_slots(rows, 100.0) and all(r["fz_n"] == 0.0 and not math.isnan(r["x_m"]) for r in rows)
+    assert len(rows) >= 450 - _skipped_slots(rows, 100.0)
+    assert all(r["fz_n"] == 0.0 and not math.isnan(r["x_m"]) for r in rows)
     assert "force replies recorded to" in capsys.readouterr().out
 
 
