@@ -88,6 +88,8 @@ namespace GraspLook.Twin
         [JsonProperty("workspace")] public WorkspaceInfo Workspace;
         [JsonProperty("control")] public ControlInfo Control;
         [JsonProperty("cameras")] public List<CameraInfo> Cameras = new List<CameraInfo>();
+        [JsonProperty("viewer")] public ViewerInfo Viewer;     // null from servers before the WebXR view
+        [JsonProperty("input")] public InputInfo Input;        // null from servers before select_input
 
         /// Index of the camera with this id in Cameras, or -1.
         public int CameraIndex(string id)
@@ -95,6 +97,21 @@ namespace GraspLook.Twin
             for (int i = 0; i < Cameras.Count; i++) if (Cameras[i].Id == id) return i;
             return -1;
         }
+    }
+
+    [TwinSchema("ViewerInfo")]
+    public sealed class ViewerInfo
+    {
+        [JsonProperty("standing_offset_m")] public double[] StandingOffsetM;  // the VR operator's standing point, base frame, m
+        [JsonProperty("class_size_m")] public JObject ClassSizeM;             // class -> [height, width], m
+    }
+
+    [TwinSchema("InputInfo")]
+    public sealed class InputInfo
+    {
+        [JsonProperty("device")] public string Device;         // "haptic" | "xr"
+        [JsonProperty("stale_s")] public double StaleS;        // an input stream silent this long disengages, s
+        [JsonProperty("rate_hz")] public double RateHz;        // xr_input messages accepted per second
     }
 
     [TwinSchema("RobotTwin")]
@@ -126,6 +143,7 @@ namespace GraspLook.Twin
         [JsonProperty("limit")] public string Limit;
         [JsonProperty("following_error_m")] public double FollowingErrorM;  // target to commanded tool, m
         [JsonProperty("force")] public ForceTwin Force;        // null from servers without force feedback
+        [JsonProperty("input")] public string Input = "haptic"; // "haptic" | "xr": the input device that may drive
 
         /// <summary>The operator's banner after a disengage they did not ask for (docs/protocol.md,
         /// hold_reason), or null while engaged or after their own release.</summary>
@@ -266,6 +284,39 @@ namespace GraspLook.Twin
     {
         public SetLocksCommand() : base("set_locks") { }
         [JsonProperty("axes")] public string[] Axes = new string[0];   // zero, one or two of "x", "y", "z"
+    }
+
+    [TwinSchema("SelectInputCommand")]
+    public sealed class SelectInputCommand : CommandMessage
+    {
+        public SelectInputCommand() : base("select_input") { }
+        [JsonProperty("value")] public string Value;           // "haptic" | "xr"; switching disengages
+    }
+
+    /// A WebXR-style controller as the input device (docs/xr.md): position in the BASE frame.
+    [TwinSchema("XrInput")]
+    public sealed class XrInput
+    {
+        [JsonProperty("type")] public string Type = "xr_input";
+        [JsonProperty("id")] public long? Id;
+        [JsonProperty("token", NullValueHandling = NullValueHandling.Ignore)] public string Token;
+        [JsonProperty("seq")] public long Seq;
+        [JsonProperty("t")] public double T;                   // the sender's clock, s
+        [JsonProperty("position_m")] public double[] PositionM; // controller grip, base frame, m
+        [JsonProperty("gripper")] public double Gripper;       // 0 open .. 1 closed
+        [JsonProperty("engage")] public bool Engage;           // the dead-man is held
+    }
+
+    [TwinSchema("XrFeedback")]
+    public sealed class XrFeedback
+    {
+        [JsonProperty("type")] public string Type = "xr_feedback";
+        [JsonProperty("seq")] public long Seq;
+        [JsonProperty("force_n")] public double[] ForceN;      // force on the hand, base frame, N
+        [JsonProperty("gripper_n")] public double GripperN;
+        [JsonProperty("engaged")] public bool Engaged;
+        [JsonProperty("following")] public bool Following;
+        [JsonProperty("clamped")] public bool Clamped;
     }
 
     [TwinSchema("SetModeCommand")]
