@@ -50,8 +50,8 @@ async def test_stale_input_holds_disengages_and_needs_reengage(harness):
     await harness.haptic.play(lambda u: (-0.03 * u, 0.0, 0.0), 0.3)  # button still held: no motion
     await asyncio.sleep(0.1)
     assert moved(harness.q(), q_held) < 1e-6
-    await harness.release()  # release, press again: follows
-    await harness.haptic.play(lambda u: (-0.02 * u, 0.0, 0.0), 0.4)
+    await harness.release()  # release, press again: follows (through a host stall meanwhile)
+    await harness.play_engaged(lambda u: (-0.02 * u, 0.0, 0.0), 0.4)
     assert harness.app.control.engaged
     assert moved(harness.q(), q_held) > 0.005
 

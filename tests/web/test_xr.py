@@ -28,9 +28,10 @@ INSTALL = """
 """
 
 
-@pytest.fixture
-def xr_daemon(tmp_path):
-    yield from run_daemon(tmp_path, GRASPLOOK_SECURITY__CONTROL_TOKEN=TOKEN, GRASPLOOK_MAPPING__SCALE="2",
+@pytest.fixture(scope="module")
+def xr_daemon(tmp_path_factory):  # one daemon for the module's tests: a start costs ~10 s here
+    yield from run_daemon(tmp_path_factory.mktemp("xr"), GRASPLOOK_SECURITY__CONTROL_TOKEN=TOKEN,
+                          GRASPLOOK_MAPPING__SCALE="2",
                           # SwiftShader draws both eyes at a few Hz on a loaded CI machine: a longer stale limit
                           GRASPLOOK_HAPTIC__STALE_S="0.5")
 
