@@ -58,7 +58,8 @@ class Report:
 def workspace_of(settings) -> Workspace:
     model = get_model(settings.robot.model)
     w = settings.workspace
-    return Workspace(tuple(w.center_m or (0.0, 0.0, model.d1)), w.radius_m, w.floor_z_m, w.keepout_radius_m,
+    cx, cy, cz = w.center_m or (0.0, 0.0, model.d1)
+    return Workspace((float(cx), float(cy), float(cz)), w.radius_m, w.floor_z_m, w.keepout_radius_m,
                      tuple(settings.robot.tcp2flange_m))
 
 

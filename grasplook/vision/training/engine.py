@@ -18,7 +18,7 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, cast
 
 import numpy as np
 import torch
@@ -239,7 +239,7 @@ def train(model, dataset: CocoInstances, cfg: TrainConfig, out_dir, *, device="c
         tic = time.monotonic()
         with torch.autocast(device_type=device.type, dtype=amp_dtype, enabled=use_amp):
             loss_dict = train_model(images, targets)
-            loss = sum(loss_dict.values())
+            loss = cast(torch.Tensor, sum(loss_dict.values()))
         loss_value = float(loss.detach())
         if not math.isfinite(loss_value):
             raise TrainingError(f"iteration {it}: loss is {loss_value} "

@@ -108,7 +108,7 @@ class _Canvas:
 
     def finish(self, out_h: int, rng: np.random.Generator) -> np.ndarray:
         rgb = self.rgb * self.gain * self.tint[None, None, :]
-        rgb = rgb + rng.normal(0.0, 2.5, rgb.shape).astype(np.float32) * self.a[..., None]
+        rgb = rgb + np.asarray(rng.normal(0.0, 2.5, rgb.shape), dtype=np.float32) * self.a[..., None]
         out_w = max(3, int(round(self.w / _SS)))
         rgb = cv2.resize(rgb, (out_w, out_h), interpolation=cv2.INTER_AREA)
         a = cv2.resize(self.a, (out_w, out_h), interpolation=cv2.INTER_AREA)
