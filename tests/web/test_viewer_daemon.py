@@ -31,9 +31,9 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.fixture
-def daemon(tmp_path):
-    yield from run_daemon(tmp_path)
+@pytest.fixture(scope="module")
+def daemon(tmp_path_factory):  # one daemon per module: a start with perception and cameras costs ~10 s
+    yield from run_daemon(tmp_path_factory.mktemp("daemon"))
 
 
 def run_daemon(tmp_path, **extra_env):
