@@ -18,7 +18,9 @@ from viewer_helpers import wait_for
 
 from grasplook.vision.classes import CLASS_NAMES
 
-pytestmark = [pytest.mark.browser, pytest.mark.slow]
+# A daemon start with perception and cameras, then seconds of watching: 20-40 s here, more
+# under host stalls (make test-stalls).
+pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.timeout(150)]
 
 LABELS = "Array.from(document.querySelectorAll('#objects li')).map((li) => li.textContent)"
 

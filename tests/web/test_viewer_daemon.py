@@ -27,7 +27,9 @@ from viewer_helpers import arm_pixels, wait_for
 
 from tests.e2e.daemon import disengages_in
 
-pytestmark = [pytest.mark.browser, pytest.mark.slow]
+# A daemon start with perception and cameras, then seconds of watching: 20-40 s here, more
+# under host stalls (make test-stalls).
+pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.timeout(150)]
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -48,6 +48,9 @@ def _squeeze(browser, value: float) -> None:
     browser.execute_script(f"window.xrDevice.controllers.right.updateButtonValue('squeeze', {value});")
 
 
+# ~45 s here with the daemon's start (perception, cameras) and SwiftShader drawing both eyes;
+# host stalls (make test-stalls) stretch every wait in it.
+@pytest.mark.timeout(180)
 def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
     daemon = xr_daemon
     _inject_iwer(browser)
