@@ -2,14 +2,33 @@
 
     .venv/bin/python bench/bench_cycle.py [--seconds 60] [--perception off|on] [--hogs 0|2]
                                           [--fifo on|off] [--detector-in-thread] [--json FILE]
+                                          [--operator haptic|xr] [--xr-rate 90]
+                                          [--cameras FPS [--record-hz HZ]]
 
 Processes, as on a lab PC: the mock UR3e controller (bench/_cycle_robot.py: `MockRobot` with
 its precise cycle clock, under SCHED_FIFO 45 when permitted, as a real controller is
-real-time), the daemon (`grasplook serve`, not --mock: it connects to that controller), a
-500 Hz engaged haptic circle (`grasplook mock haptic`), and optionally two CPU-bound programs
-at normal priority. With perception on, the daemon runs the shipped Mask R-CNN on the mock
-camera's frames (detector and renderer in their SCHED_IDLE children unless
---detector-in-thread).
+real-time), the daemon (`grasplook serve`, not --mock: it connects to that controller), the
+operator, and optionally two CPU-bound programs at normal priority. With perception on, the
+daemon runs the shipped Mask R-CNN on the mock camera's frames (detector and renderer in their
+SCHED_IDLE children unless --detector-in-thread).
+
+The operator (--operator): `haptic` (the default) is a 500 Hz engaged haptic circle over UDP
+(`grasplook mock haptic --motion circle`, SCHED_FIFO --haptic-priority, as a haptic device's
+servo loop runs). `xr` is a WebXR controller on the twin websocket instead
+(bench/_xr_sender.py): `select_input xr`, then one `xr_input` per headset frame at --xr-rate Hz
+(72-90 Hz on today's headsets; default 90) at normal priority, as a browser runs, with the
+same circle and the same release before each 12 s pass; it reads every reply (`xr_feedback`,
+the 50 Hz `state`). Its counts (samples sent, xr_feedback and errors it received, feedback
+round trip, its own send interval) are in the result under operator.sender.
+
+Cameras (--cameras FPS): the default `[[video]]` entries (config.toml: two USB cameras that do
+not exist here, retried with back-off, and the RealSense tap) are replaced by two mock views
+(`wrist` = mock:tool, `isometric` = mock:isometric; asked for 1280x720, the mock draws at most
+640 px wide) at FPS frames per second, recorded into the session at --record-hz Hz each
+(default 0: not recorded; no twin client asks for frames, so with 0 nothing is drawn). The
+recording itself is on as by default (in a temporary directory); reported: frames recorded per
+camera in the window (from /health `video[].recorded`) and the recorder's messages, bytes and
+dropped messages in the window (/health `recording`).
 
 Per controller cycle (500 Hz) the controller side records when package k left and when the
 daemon's answer to it (heartbeat k, which the servo program's watchdog checks) arrived; the
@@ -19,6 +38,10 @@ each cycle's start. Reported: missed cycles, reply time p50/p99/p99.9/max, the c
 send-interval spread, the daemon's scheduling and its longest GC pause (from /health), the
 perception frames processed, the machine's steal time over the run (/proc/stat) and the load
 average.
+
+    # the two measurements these options are for (see docs/benchmarks.md, issue 15):
+    .venv/bin/python bench/bench_cycle.py --seconds 60 --operator xr --xr-rate 90
+    .venv/bin/python bench/bench_cycle.py --seconds 60 --cameras 30 --record-hz 30   # vs --record-hz 0
 """
 
 from __future__ import annotations
@@ -91,6 +114,62 @@ def health(url: str) -> dict:
         return json.loads(response.read())
 
 
+CAMERAS = (("wrist", "mock:tool"), ("isometric", "mock:isometric"))
+
+
+def video_env(fps: float, record_hz: float) -> str:
+    """GRASPLOOK_VIDEO for two mock cameras: a TOML array of inline tables (the environment
+    overrides are parsed as TOML values, grasplook/config.py; a JSON list is not one)."""
+    return "[" + ", ".join(f'{{id = "{camera}", source = "{source}", width = 1280, height = 720, '
+                           f'fps = {float(fps)!r}, record_rate_hz = {float(record_hz)!r}}}'
+                           for camera, source in CAMERAS) + "]"
+
+
+def camera_counts(before: dict, after: dict) -> dict:
+    """Per camera (from /health video): frames recorded in the window, in all, and its state."""
+    was = {c["id"]: c for c in before.get("video") or []}
+    out = {}
+    for c in after.get("video") or []:
+        b = was.get(c["id"], {})
+        out[c["id"]] = {"recorded": c.get("recorded", 0) - b.get("recorded", 0), "recorded_total": c.get("recorded"),
+                        "source": c.get("source"), "available": c.get("available"), "reason": c.get("reason")}
+    return out
+
+
+def recording_counts(before: dict, after: dict) -> dict:
+    b, a = before.get("recording") or {}, after.get("recording") or {}
+    return {"recording": a.get("recording"), "error": a.get("error"),
+            **{k: (a.get(k) or 0) - (b.get(k) or 0) for k in ("messages", "bytes_written", "dropped", "bad_messages")}}
+
+
+def stop_operator(operator: subprocess.Popen | None) -> dict | None:
+    """Terminate the operator's process; the XR sender's JSON line (what it saw), if any."""
+    if operator is None:
+        return None
+    if operator.poll() is None:
+        operator.terminate()
+    try:
+        out, _ = operator.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        operator.kill()
+        out, _ = operator.communicate()
+    lines = [line for line in (out or "").splitlines() if line.startswith("{")]
+    try:
+        return json.loads(lines[-1]) if lines else None
+    except json.JSONDecodeError:
+        return {"unparsed": lines[-1]}
+
+
+def start_operator(args: argparse.Namespace, endpoints: dict, env: dict) -> subprocess.Popen:
+    if args.operator == "xr":  # a browser: normal priority, its replies read
+        return subprocess.Popen([sys.executable, str(ROOT / "bench" / "_xr_sender.py"), endpoints["twin_url"],
+                                 "--rate", str(args.xr_rate)], env=env, stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    udp_port = endpoints["haptic_udp"].rsplit(":", 1)[1]
+    return subprocess.Popen([sys.executable, "-m", "grasplook", "mock", "haptic", "--port", udp_port,
+                             "--motion", "circle", "--rate", "500", "--loops", "0",
+                             "--realtime-priority", str(args.haptic_priority)], cwd=ROOT)
+
+
 def run(args: argparse.Namespace) -> dict:
     ports = {name: free_port() for name in ("rtde", "secondary", "dashboard")}
     wire = None if WireMeter.available() else WireMeter(ports["rtde"])
@@ -114,6 +193,8 @@ def run(args: argparse.Namespace) -> dict:
            "GRASPLOOK_DAEMON__REALTIME_PRIORITY": str(args.daemon_priority) if args.fifo == "on" else "0",
            "GRASPLOOK_CAMERA__SOURCE": "mock" if args.perception == "on" else "none",
            "GRASPLOOK_PERCEPTION__WEIGHTS": str(SHIPPED_WEIGHTS), "GRASPLOOK_PERCEPTION__SCORE_THRESHOLD": "0.25"}
+    if args.cameras > 0:
+        env["GRASPLOOK_VIDEO"] = video_env(args.cameras, args.record_hz)
     if args.detector_in_thread:
         env["GRASPLOOK_PERCEPTION__DETECTOR_PROCESS"] = "false"
         env["GRASPLOOK_CAMERA__MOCK__RENDER_PROCESS"] = "false"
@@ -122,16 +203,19 @@ def run(args: argparse.Namespace) -> dict:
     daemon = subprocess.Popen([sys.executable, "-m", "grasplook", "serve", "--ready-file", str(ready)], env=env,
                               stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     hogs: list[subprocess.Popen] = []
-    haptic = None
+    operator = None
+    sender = None
     try:
         wait_for(lambda: ready.exists() or daemon.poll() is not None, 120, "the daemon")
         endpoints = json.loads(ready.read_text())
         wait_for(lambda: health(endpoints["health_url"])["robot"]["connected"], 30, "the robot connection")
-        udp_port = endpoints["haptic_udp"].rsplit(":", 1)[1]
-        haptic = subprocess.Popen([sys.executable, "-m", "grasplook", "mock", "haptic", "--port", udp_port,
-                                   "--motion", "circle", "--rate", "500", "--loops", "0",
-                                   "--realtime-priority", str(args.haptic_priority)], cwd=ROOT)
-        wait_for(lambda: health(endpoints["health_url"])["teleop"]["engaged"], 30, "engaged teleop")
+        operator = start_operator(args, endpoints, env)
+        wait_for(lambda: operator.poll() is not None or health(endpoints["health_url"])["teleop"]["engaged"], 30,
+                 "engaged teleop")
+        if operator.poll() is not None:
+            code, sender, operator = operator.returncode, stop_operator(operator), None
+            raise SystemExit(f"bench_cycle: the {args.operator} operator exited ({code}) before teleop engaged: "
+                             f"{sender}")
         hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
         time.sleep(args.warmup)
         before_health = health(endpoints["health_url"])
@@ -147,8 +231,11 @@ def run(args: argparse.Namespace) -> dict:
         result = json.loads(robot.stdout.readline())
         after_health = health(endpoints["health_url"])
     finally:
-        for process in hogs + ([haptic] if haptic else []):
+        for process in hogs:
             process.terminate()
+        sender = stop_operator(operator)
+        if sender is not None and sys.exc_info()[0] is not None:
+            print(f"bench_cycle: the operator saw {json.dumps(sender)}", file=sys.stderr)
         daemon.send_signal(signal.SIGINT)
         try:
             daemon.wait(20)
@@ -157,7 +244,7 @@ def run(args: argparse.Namespace) -> dict:
         robot.stdin.write("quit\n")
         robot.stdin.close()
         robot.wait(10)
-        for process in hogs + ([haptic] if haptic else []):
+        for process in hogs:
             process.wait(5)
         if wire is not None:
             wire.stop()
@@ -170,10 +257,25 @@ def run(args: argparse.Namespace) -> dict:
         measured = "the loopback wire (kernel timestamps)"
     frames = after_health["perception"]["frames"] - before_health["perception"]["frames"]
     realtime = after_health.get("realtime") or {}
+    teleop = after_health.get("teleop") or {}
+    operator_info = {"kind": args.operator, "rate_hz": args.xr_rate if args.operator == "xr" else 500.0,
+                     "transport": "twin websocket (xr_input)" if args.operator == "xr" else "udp (haptic packets)",
+                     "priority": "normal" if args.operator == "xr" else
+                     (f"SCHED_FIFO {args.haptic_priority}" if args.haptic_priority else "normal"),
+                     "engaged_at_end": teleop.get("engaged"), "hold_reason_at_end": teleop.get("hold_reason"),
+                     "samples_accepted": (after_health.get("haptic") or {}).get("accepted", 0)
+                     - (before_health.get("haptic") or {}).get("accepted", 0),
+                     "haptic_dropped_at_end": (after_health.get("haptic") or {}).get("dropped"),
+                     "sender": sender}
+    cameras = {"fps": args.cameras, "record_hz": args.record_hz,
+               "video": "two mock views (GRASPLOOK_VIDEO)" if args.cameras > 0 else "config.toml's [[video]]",
+               "per_camera": camera_counts(before_health, after_health),
+               "recorder": recording_counts(before_health, after_health)}
     return {
         "seconds": args.seconds, "perception": args.perception + (" (in thread)" if args.detector_in_thread else ""),
         "children": os.environ.get("GRASPLOOK_DAEMON__CHILD_CLASS", "idle"),
         "hogs": args.hogs, "fifo": args.fifo, "haptic_priority": args.haptic_priority, "measured_at": measured,
+        "operator": operator_info, "cameras": cameras,
         "cycles": result["cycles"], "missed": result["missed"],
         "missed_within_a_period": result.get("missed_within_a_period"),
         "unanswered": result["unanswered"], "heartbeat_gaps": result["heartbeat_gaps"],
@@ -207,8 +309,27 @@ def main() -> None:
                              "stale limit and teleop disengages: the operator's side, not the daemon)")
     parser.add_argument("--detector-in-thread", action="store_true",
                         help="detector and renderer in the daemon's perception thread (torch in the daemon)")
+    parser.add_argument("--operator", choices=("haptic", "xr"), default="haptic",
+                        help="haptic (default): `grasplook mock haptic`, 500 Hz UDP at --haptic-priority; xr: a WebXR "
+                             "controller on the twin websocket (bench/_xr_sender.py: select_input xr, then xr_input "
+                             "at --xr-rate, normal priority, as a browser)")
+    parser.add_argument("--xr-rate", type=float, default=90.0,
+                        help="with --operator xr: xr_input per second, a headset's frame rate (72-90 Hz; default 90)")
+    parser.add_argument("--cameras", type=float, default=0.0, metavar="FPS",
+                        help="replace config.toml's [[video]] with two mock cameras (wrist = mock:tool, isometric = "
+                             "mock:isometric, 1280x720 asked, drawn at most 640 px wide) at FPS (0, the default: "
+                             "config.toml's cameras, as before)")
+    parser.add_argument("--record-hz", type=float, default=0.0, metavar="HZ",
+                        help="with --cameras: frames per second each camera writes to the session recording "
+                             "(record_rate_hz; default 0 = none, then nothing is drawn: no client wants frames)")
     parser.add_argument("--json", type=Path, default=None, help="append the result as one JSON line")
     args = parser.parse_args()
+    if args.record_hz and args.cameras <= 0:
+        parser.error("--record-hz needs --cameras FPS")
+    if not 0 <= args.cameras <= 60 or not 0 <= args.record_hz <= args.cameras:
+        parser.error("need 0 <= --record-hz <= --cameras <= 60 (VideoSettings' limits)")
+    if args.xr_rate <= 0:
+        parser.error("--xr-rate must be > 0")
     result = run(args)
     r = result["reply_ms"]
     print(f"perception {result['perception']}, {result['hogs']} hogs, daemon SCHED_FIFO {result['fifo']} "
@@ -224,6 +345,22 @@ def main() -> None:
           f"{(result['gc'] or {}).get('max_pause_other_threads_ms')} ms; steal {result['steal_percent']} %; "
           f"load {result['load_average']}; as the mock's loop saw it: missed "
           f"{result['as_the_mock_loop_saw_it']['missed']}, reply {result['as_the_mock_loop_saw_it']['reply_ms']}")
+    o = result["operator"]
+    sender = o["sender"] or {}
+    print(f"operator {o['kind']} at {o['rate_hz']:g} Hz over {o['transport']} ({o['priority']}): "
+          f"{o['samples_accepted']} samples accepted in the window, engaged at the end {o['engaged_at_end']} "
+          f"(hold reason {o['hold_reason_at_end']})"
+          + (f"; the sender sent {sender.get('sent')}, got {sender.get('xr_feedback')} xr_feedback "
+             f"({sender.get('feedback_engaged')} engaged; engaged -> not {sender.get('feedback_disengages')} times, "
+             f"its own releases {sender.get('own_releases')}) and errors {sender.get('errors')}, "
+             f"{sender.get('states')} states; feedback round trip {sender.get('feedback_rtt_ms')}; "
+             f"its send interval {sender.get('send_interval_ms')}" if o["kind"] == "xr" else ""))
+    c = result["cameras"]
+    print(f"cameras: {c['video']}" + (f" at {c['fps']:g} fps, recorded at {c['record_hz']:g} Hz" if c["fps"] else "")
+          + "; recorded in the window per camera "
+          + (", ".join(f"{k} {v['recorded']}" for k, v in c["per_camera"].items()) or "(none)")
+          + f"; recorder in the window: {c['recorder']['messages']} messages, "
+            f"{c['recorder']['bytes_written'] / 1e6:.1f} MB, {c['recorder']['dropped']} dropped")
     if args.json is not None:
         with args.json.open("a") as f:
             f.write(json.dumps(result) + "\n")
