@@ -10,8 +10,12 @@
 - the dataset's stats: the episodes' aggregated — min of mins, max of maxes, the count-weighted
   mean, the pooled std (parallel variance), and the count-weighted mean of each quantile.
 
-One difference: lerobot estimates quantiles from 5000-bin histograms; these are exact
-(numpy's linear interpolation), so they agree to within a bin width.
+Quantiles: lerobot estimates them from 5000-bin histograms (``RunningQuantileStats``), which
+gives the ⌈qN⌉-th smallest value to within a bin; these are that value exactly (numpy's
+``inverted_cdf``), so they agree with lerobot's to within a bin width (1/5000 of the range).
+numpy's default, linear interpolation, does not: on a column with a gap (the action jumping
+from the held pose to the first target) it can differ by up to half the range. Checked by loading an
+export with lerobot 0.4.4 (tests/trials/lerobot/test_loads_in_lerobot.py).
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ def vector_stats(values: np.ndarray) -> dict[str, np.ndarray]:
     if len(data) < 2:
         out.update({key: out["mean"].copy() for key in QUANTILE_KEYS})
     else:
-        for key, q in zip(QUANTILE_KEYS, np.quantile(data, QUANTILES, axis=0)):
+        for key, q in zip(QUANTILE_KEYS, np.quantile(data, QUANTILES, axis=0, method="inverted_cdf")):
             out[key] = q
     out["count"] = np.array([len(data)], dtype=np.int64)
     return out

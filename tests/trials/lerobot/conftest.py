@@ -46,8 +46,9 @@ class Recorded:
 def record(directory: Path, *, duration_s: float = 4.0, trials=((0.5, 1.7, "success"), (2.0, 3.5, "fail")),
            cameras=("wrist", "isometric"), camera_hz: float = 30.0, camera_jitter_s: float = 0.004,
            camera_missing: tuple[float, float] | None = None, session_id: str = "sess-a",
-           seed: int = 0) -> Recorded:
-    """A session of ``duration_s``; ``camera_missing`` (from, to) s: the first camera records no frames then."""
+           seed: int = 0, note: str = "pick the tube") -> Recorded:
+    """A session of ``duration_s``; ``camera_missing`` (from, to) s: the first camera records no frames then;
+    ``note``: every trial's note (the episodes' task text)."""
     rng = np.random.default_rng(seed)
     rec = SessionRecorder(directory, session_id=session_id, queue_max=10**8, fsync=False,
                           metadata={"robot_model": "ur3"})
@@ -55,7 +56,7 @@ def record(directory: Path, *, duration_s: float = 4.0, trials=((0.5, 1.7, "succ
     for k, (a, b, outcome) in enumerate(trials):
         trial_id = f"{session_id}-t{k + 1:03d}"
         events.append((T0 + a, {"event": "trial_start", "trial_id": trial_id, "participant": "P01", "mode": "vr",
-                                "attempt": k + 1, "note": "pick the tube"}))
+                                "attempt": k + 1, "note": note}))
         events.append((T0 + a + 0.1, {"event": "engage", "reason": "udp"}))
         events.append((T0 + b - 0.1, {"event": "disengage", "reason": "released"}))
         events.append((T0 + b, {"event": "trial_stop", "trial_id": trial_id, "outcome": outcome}))

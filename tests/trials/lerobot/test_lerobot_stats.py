@@ -11,8 +11,10 @@ def test_vector_stats_shapes_and_values():
     np.testing.assert_array_equal(s["min"], [0, 1])
     np.testing.assert_array_equal(s["max"], [18, 19])
     np.testing.assert_allclose(s["std"], values.std(axis=0))
-    np.testing.assert_allclose(s["q50"], [9, 10])
+    np.testing.assert_allclose(s["q50"], [8, 9])  # the ⌈qN⌉-th value, as lerobot's histogram gives
     assert s["count"].tolist() == [10]
+    gap = stats.vector_stats(np.array([0.0] + [10.0] * 9))  # a column that jumps: lerobot's q10 is 0,
+    np.testing.assert_array_equal(gap["q10"], [0.0])        # numpy's linear interpolation would say 9
     scalar = stats.vector_stats(np.arange(5))
     assert scalar["mean"].shape == (1,) and scalar["q99"].shape == (1,)
     single = stats.vector_stats(np.array([[3.0, 4.0]]))
