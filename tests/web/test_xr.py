@@ -48,6 +48,29 @@ def _squeeze(browser, value: float) -> None:
     browser.execute_script(f"window.xrDevice.controllers.right.updateButtonValue('squeeze', {value});")
 
 
+def _engage(browser, daemon, tries: int = 5) -> None:
+    """Release, squeeze and wait for the daemon to engage; where a host stall disengaged it
+    first (make test-stalls: before this poll saw it engaged), release and squeeze again, as an
+    operator would. Any other failure to engage fails the test."""
+    for _ in range(tries):
+        stalls_before = disengages_in(daemon["log"].read_text(errors="replace")).count("host_stall")
+        _squeeze(browser, 0)
+        time.sleep(0.3)
+        _squeeze(browser, 1)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            if browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged") is True:
+                return
+            if disengages_in(daemon["log"].read_text(errors="replace")).count("host_stall") > stalls_before:
+                break  # a stall disengaged it: press again
+            time.sleep(0.1)
+        else:
+            break
+    raise AssertionError(browser.execute_script(
+        "const x = window.grasplookViewer.xr; return JSON.stringify([x.lastError, x.lastFeedback, x.sent, "
+        "x.drive, window.grasplookViewer.twin.state.teleop, x.controllerBase])"))
+
+
 # ~45 s here with the daemon's start (perception, cameras) and SwiftShader drawing both eyes;
 # host stalls (make test-stalls) stretch every wait in it.
 @pytest.mark.timeout(180)
@@ -128,15 +151,7 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
         return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] == ["host_stall"]
 
     for _attempt in range(3):  # a host stall (make test-stalls) disengages: release and press again
-        _squeeze(browser, 0)
-        time.sleep(0.3)
-        _squeeze(browser, 1)
-        try:
-            wait_for(browser, "window.grasplookViewer.twin.state.teleop.engaged === true", 10)
-        except AssertionError:
-            raise AssertionError(browser.execute_script(
-                "const x = window.grasplookViewer.xr; return JSON.stringify([x.lastError, x.lastFeedback, x.sent, "
-                "x.drive, window.grasplookViewer.twin.state.teleop, x.controllerBase])")) from None
+        _engage(browser, daemon)
         time.sleep(0.5)
         start = _tcp(browser)
         browser.execute_script("window.xrDevice.controllers.right.position.y += 0.05;")  # WebXR up = base +z
@@ -159,8 +174,7 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
     assert hold in ("released", "not_engaged", "host_stall"), hold
 
     # Press again, then stop the emulated frames (a backgrounded headset browser): stale -> disengaged.
-    _squeeze(browser, 1)
-    wait_for(browser, "window.grasplookViewer.twin.state.teleop.engaged === true", 10)
+    _engage(browser, daemon)
     browser.execute_script("window.__raf = window.requestAnimationFrame; window.requestAnimationFrame = () => 0;")
     hold = wait_for(browser, "!window.grasplookViewer.twin.state.teleop.engaged && "
                              "window.grasplookViewer.twin.state.teleop.hold_reason", 5)
