@@ -52,8 +52,10 @@ def test_camera_mode_on_the_fake_twin(browser, screenshot):
         assert not browser.find_element("id", "view").is_displayed()
         wait_for(browser, "window.grasplookViewer.cameraFrames.wrist > 2 && "
                           "window.grasplookViewer.cameraFrames.isometric > 2")
-        widths = browser.execute_script(
-            "return [...document.querySelectorAll('.camera-tile img')].map((img) => img.naturalWidth)")
+        # the frame counters count frames received; an <img> between two frames (its new blob
+        # still decoding, as a stall can catch it) has naturalWidth 0: wait for both drawn
+        widths = wait_for(browser, "(() => { const w = [...document.querySelectorAll('.camera-tile img')]"
+                                   ".map((img) => img.naturalWidth); return w.every((x) => x > 0) ? w : null; })()")
         assert widths == [640, 320]
         assert_streams_change(browser, ["wrist", "isometric"])
         ages = wait_for(browser, "Object.keys(window.grasplookViewer.cameraAges).length === 2 && "

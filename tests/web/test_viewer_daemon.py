@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import os
 import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -74,19 +74,47 @@ def run_daemon(tmp_path, **extra_env):
                 proc.wait(5)
 
 
-class HapticSender(threading.Thread):
+class HapticSender:
     """Releases, then holds the dead-man (bit 0) and moves the handle in a small circle, 200 Hz.
 
     After a host stall disengaged it (the daemon's log says so), it lets go for 50 ms and
-    presses again, as an operator does; after any other disengage it keeps holding."""
+    presses again, as an operator does; after any other disengage it keeps holding.
+
+    It runs in a process of its own under SCHED_FIFO 30 where permitted, as a haptic device's
+    sender does (docs/deployment.md): a thread in this process, beside the browser driver, the
+    daemon's children and SwiftShader on two CPUs, went 100 ms without sending, and the daemon
+    rightly called that haptic_stale."""
+
+    PRIORITY = 30
 
     def __init__(self, address: str, carry_on=lambda: False) -> None:
-        super().__init__(daemon=True)
         host, port = address.rsplit(":", 1)
         self.address = (host, int(port))
         self.carry_on = carry_on
-        self.stop_event = threading.Event()
-        self.re_presses = 0
+        context = multiprocessing.get_context("fork")  # carry_on (a closure) goes with it
+        self.stop_event = context.Event()
+        self._re_presses = context.Value("i", 0)
+        self._process = context.Process(target=self._main, daemon=True)
+
+    @property
+    def re_presses(self) -> int:
+        return self._re_presses.value
+
+    def start(self) -> None:
+        self._process.start()
+
+    def join(self, timeout_s: float) -> None:
+        self._process.join(timeout_s)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join(2)
+
+    def _main(self) -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.PRIORITY))
+        except (AttributeError, PermissionError, OSError):
+            pass  # no rtprio here: normal priority, as a lab script without the limit
+        self.run()
 
     def run(self) -> None:
         from grasplook.haptic.force_reply import ReplyError
@@ -112,7 +140,8 @@ class HapticSender(threading.Thread):
             followed = followed or engaged
             if followed and not engaged and now >= release_until + 0.25 and self.carry_on():
                 release_until = now + 0.05
-                self.re_presses += 1
+                with self._re_presses.get_lock():
+                    self._re_presses.value += 1
             position = (0.03 * math.sin(t * 2.0), 0.03 * math.cos(t * 2.0) - 0.03, 0.0)
             buttons = 1 if t > 0.1 and now >= release_until else 0  # the daemon engages on a press it has seen
             try:
