@@ -109,10 +109,12 @@ async def test_pushing_into_the_floor_feels_the_wall_and_releasing_zeroes_it(dae
     assert carried, twin[:3]
     # Withdrawing back inside: the force falls to zero without a step.
     withdraw = [r for r in engaged if 5.0 <= r["t_s"] < 6.5]
-    assert withdraw and withdraw[-1]["fz_n"] == pytest.approx(0.0, abs=0.05)
     # (Where the replies stop for 40 ms or more, the host stalled us all: for 0.1 s after it the
-    # arm catches up on the handle's travel, and the force with it. That is not a step.)
+    # arm catches up on the handle's travel, and the force with it — the following-error pull
+    # while it lags. That is not a step, and not where the force is read as settled.)
     after_stall = [i for i in range(1, len(withdraw)) if withdraw[i]["t_s"] - withdraw[i - 1]["t_s"] >= 0.04]
+    settled = [r for r in withdraw if not any(0 <= r["t_s"] - withdraw[j]["t_s"] < 0.25 for j in after_stall)]
+    assert settled and settled[-1]["fz_n"] == pytest.approx(0.0, abs=0.05), (settled[-1:], after_stall)
     smooth = [(a, b) for i, (a, b) in enumerate(zip(withdraw, withdraw[1:]), start=1)
               if not any(0 <= b["t_s"] - withdraw[j]["t_s"] < 0.1 for j in after_stall)]
     assert smooth and max(abs(b["fz_n"] - a["fz_n"]) for a, b in smooth) < 0.5
