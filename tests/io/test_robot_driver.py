@@ -124,7 +124,8 @@ async def test_ramp_followed_within_limits(driver, mock):
     # about the ramp's speed (targets come from a jittery loop), never over the joint's limit
     assert max(abs(s.qd_rad_s[0]) for s in history) <= MODEL.max_joint_speed_rad_s[0]
     assert "protective_stop" not in mock.event_kinds()
-    await until(lambda: driver.state.program_state == ProgramState.SERVO, 0.5)
+    # servoing again; a heartbeat-gap halt at the very end (a host stall) re-arms within ~1 s
+    await until(lambda: driver.state.program_state == ProgramState.SERVO, 3.0)
 
 
 async def test_a_jump_is_a_protective_stop_not_a_clamp(driver, mock):

@@ -46,6 +46,9 @@ async def test_stale_input_holds_disengages_and_needs_reengage(harness):
     # the sender stopped: its input went stale — unless a host stall froze us both meanwhile
     assert harness.app.control.hold_reason == "haptic_stale" or (
         harness.app.control.hold_reason == "host_stall" and harness.app.stalls.count > stalls)
+    # held: the arm comes to rest (a stall in the sleep above leaves it still decelerating)
+    await harness.wait_for(lambda: max(abs(v) for v in harness.mock_robot.history()[-1].qd_rad_s) < 1e-9, 1.0,
+                           "the arm at rest")
     q_held = harness.q()
     await harness.haptic.play(lambda u: (-0.03 * u, 0.0, 0.0), 0.3)  # button still held: no motion
     await asyncio.sleep(0.1)

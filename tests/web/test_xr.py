@@ -147,25 +147,34 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
     reply = browser.execute_script(f"return await window.grasplookViewer.xr.setDrive(true, '{TOKEN}')")
     assert reply["type"] == "ack", reply
 
-    def host_stall_last() -> bool:
-        return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] == ["host_stall"]
+    def stopped_by_the_machine() -> bool:
+        # a host stall, or SwiftShader's few frames a second on a loaded CI machine going
+        # silent for longer than the stale limit: an operator squeezes again
+        return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] in (["host_stall"], ["haptic_stale"])
 
-    for _attempt in range(3):  # a host stall (make test-stalls) disengages: release and press again
+    # At the emulator's default severity a stall comes every 2 s or so, and one attempt needs
+    # about 1.5 s without one: up to eight attempts, each put back while disengaged.
+    for attempt in range(8):
+        if attempt:  # disengaged: put the controller back (the tool does not follow), press again
+            browser.execute_script("window.xrDevice.controllers.right.position.y -= 0.05;")
         _engage(browser, daemon)
         time.sleep(0.5)
         start = _tcp(browser)
         browser.execute_script("window.xrDevice.controllers.right.position.y += 0.05;")  # WebXR up = base +z
         deadline = time.monotonic() + 10
         moved = None
-        while time.monotonic() < deadline:
+        engaged = True
+        while time.monotonic() < deadline and engaged:
             time.sleep(0.3)
             moved = [a - b for a, b in zip(_tcp(browser), start)]
             if abs(moved[2] - 0.10) < 0.005:
                 break
-        engaged = browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged")
-        if engaged or not host_stall_last():
+            engaged = browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged")
+        if engaged or not stopped_by_the_machine():
             break
-    assert moved is not None and abs(moved[2] - 0.10) < 0.005 and math.hypot(moved[0], moved[1]) < 0.005, moved
+    disengages = disengages_in(daemon["log"].read_text(errors="replace"))
+    assert moved is not None and abs(moved[2] - 0.10) < 0.005 and math.hypot(moved[0], moved[1]) < 0.005, \
+        (moved, disengages)
 
     # Releasing the squeeze disengages.
     _squeeze(browser, 0)
