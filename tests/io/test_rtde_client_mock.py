@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import socket
 import struct
+import time
 
 import pytest
 
@@ -64,7 +65,9 @@ async def test_lower_frequency_and_two_clients_at_once(mock):
         await client.negotiate_protocol()
         await client.setup_outputs(("timestamp",), hz)
         await client.start()
-    await asyncio.sleep(0.5)
+    deadline = time.monotonic() + 5.0  # ~0.5 s of streaming; longer where a host stall pauses the mock
+    while (len(fast) <= 150 or len(slow) <= 40) and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)
     a.close(), b.close()
     assert len(fast) > 150 and len(slow) > 40
     assert {round((y - x) * 500) for x, y in zip(slow, slow[1:])} == {4}

@@ -8,6 +8,7 @@ STOP button must then halt it. Screenshots: artifacts/screenshots/daemon-*.png.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import multiprocessing
@@ -110,6 +111,9 @@ class HapticSender:
             self._process.join(2)
 
     def _main(self) -> None:
+        # The fork inherited this test process's whole heap: a full collection over it would
+        # stop the sender for 100 ms and more. Those objects are never freed here: out of GC.
+        gc.freeze()
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.PRIORITY))
         except (AttributeError, PermissionError, OSError):
