@@ -40,6 +40,7 @@ from websockets.exceptions import ConnectionClosed
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench.bench_cycle import percentiles  # noqa: E402
 from grasplook.config import load_settings  # noqa: E402
 from grasplook.haptic.packet import BUTTON_ENGAGE  # noqa: E402
 from grasplook.mocks.haptic.motions import circle  # noqa: E402
@@ -47,16 +48,6 @@ from grasplook.mocks.haptic.motions import circle  # noqa: E402
 MAX_BEHIND_PERIODS = 5  # as grasplook/mocks/haptic/player.py
 SENT_KEPT = 4096        # send times remembered for the feedback round trip
 FALLBACK_CENTRE_M = (0.0, -0.40, 0.15)  # [mapping] absolute_base_origin_m's default, if no state comes
-
-
-def percentiles(values: list[float]) -> dict:
-    v = sorted(values)
-    if not v:
-        return {}
-
-    def p(q):
-        return round(v[min(len(v) - 1, int(q * len(v)))], 3)
-    return {"p50": p(0.5), "p99": p(0.99), "p99.9": p(0.999), "max": round(v[-1], 3)}
 
 
 class Counts:
