@@ -94,6 +94,8 @@ class HapticSender:
         self.carry_on = carry_on
         context = multiprocessing.get_context("fork")  # carry_on (a closure) goes with it
         self.stop_event = context.Event()
+        self.may_carry_on = context.Event()  # cleared by the test before a stop of its own (STOP)
+        self.may_carry_on.set()
         self._re_presses = context.Value("i", 0)
         self._process = context.Process(target=self._main, daemon=True)
 
@@ -142,7 +144,8 @@ class HapticSender:
                 except (OSError, ReplyError):
                     continue
             followed = followed or engaged
-            if followed and not engaged and now >= release_until + 0.25 and self.carry_on():
+            may = self.may_carry_on.is_set()
+            if followed and not engaged and now >= release_until + 0.25 and may and self.carry_on():
                 release_until = now + 0.05
                 with self._re_presses.get_lock():
                     self._re_presses.value += 1
@@ -206,6 +209,7 @@ def test_viewer_on_the_real_daemon(browser, screenshot, daemon):
         assert arm_pixels(screenshot("daemon-moving")) > 2000
 
         # STOP from the page: the daemon disengages and the arm halts, haptic input still flowing.
+        sender.may_carry_on.clear()  # a stop of the test's own: the operator does not press again
         browser.find_element("id", "stop").click()
         wait_for(browser, "document.getElementById('reply').dataset.type === 'ack' && "
                           "document.getElementById('reply').textContent === 'ok: stop'", 10)
