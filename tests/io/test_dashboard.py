@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import asyncio
+import time
+
 import pytest
 
 from grasplook.io.errors import DashboardError, ProtocolError
@@ -62,13 +65,17 @@ async def test_protective_stop_unlock_refused_then_allowed(mock):
     async with DashboardClient("127.0.0.1", mock.ports.dashboard) as dash:
         await dash.startup(timeout_s=2.0)
         mock.protective_stop("test")
+        stopped_at_s = mock.arm.t_s
         assert await dash.safety_status() == SafetyMode.PROTECTIVE_STOP
         with pytest.raises(DashboardError, match="protective stop"):
             await dash.startup(timeout_s=1.0)  # not unlocked unless asked
         with pytest.raises(DashboardError, match="Cannot unlock protective stop until 5s"):
             await dash.unlock_protective_stop()
         await dash.close_safety_popup()
-        import asyncio
-        await asyncio.sleep(0.3)
+        # The 0.2 s is the controller's time, not the wall's: a host stall that froze the mock's
+        # cycle clock (it skips the cycles it missed) delays it, so wait on that clock, bounded.
+        deadline = time.monotonic() + 5.0
+        while mock.arm.t_s - stopped_at_s < 0.25 and time.monotonic() < deadline:
+            await asyncio.sleep(0.02)
         await dash.startup(timeout_s=1.0, unlock_protective_stop=True)
         assert await dash.safety_status() == SafetyMode.NORMAL

@@ -51,25 +51,41 @@ def test_schema_check_rejects_what_the_issue_reported():
 async def test_live_server_and_its_replay_validate(tmp_path):
     daemon = start_daemon(tmp_path)
     live: list[dict] = []
+    replies: set = set()
+    engaged_in_trial = asyncio.Event()
+
+    async def read(ws) -> None:
+        async for raw in ws:
+            m = json.loads(raw)
+            live.append(m)
+            if m["type"] != "state":
+                replies.add(m["id"])
+            elif m["teleop"]["engaged"] and m["trial"]["running"]:
+                engaged_in_trial.set()
+
     try:
         async with connect(daemon.twin_url) as ws:
-            async with asyncio.timeout(30):
+            async with asyncio.timeout(60):
                 live.append(json.loads(await ws.recv()))
                 while not (m := json.loads(await ws.recv()))["robot"]["program_ready"]:
                     live.append(m)
+                reader = asyncio.create_task(read(ws))
                 for message in COMMANDS:
                     await ws.send(json.dumps(message))
                 haptic = daemon.operator()
-                await haptic.release()  # the daemon engages on a press after a release it has seen
-                await haptic.play(lambda u: (0.0, 0.0, -0.02 * u), 0.6)
+                # A host stall can cut a 0.6 s press short before a state shows it: press again then
+                # (bounded), as the operator would; any other disengage ends the tries.
+                for _ in range(6):
+                    await haptic.release()  # the daemon engages on a press after a release it has seen
+                    await haptic.play(lambda u: (0.0, 0.0, -0.02 * u), 0.6)
+                    await asyncio.sleep(0.1)  # the states of the press, at 50 Hz, reach the reader
+                    if engaged_in_trial.is_set() or daemon.disengages()[-1:] != ["host_stall"]:
+                        break
                 haptic.close()
                 await ws.send(json.dumps({"type": "command", "id": 6, "command": "trial_stop"}))
-                replies: set = set()
                 while len(replies) < len(COMMANDS) + 1:
-                    m = json.loads(await ws.recv())
-                    live.append(m)
-                    if m["type"] != "state":
-                        replies.add(m["id"])
+                    await asyncio.sleep(0.02)
+                reader.cancel()
         assert daemon.terminate() == 0, daemon.log()
     finally:
         if daemon.process.poll() is None:

@@ -72,8 +72,8 @@ def _engage(browser, daemon, tries: int = 5) -> None:
 
 
 # ~45 s here with the daemon's start (perception, cameras) and SwiftShader drawing both eyes;
-# host stalls (make test-stalls) stretch every wait in it.
-@pytest.mark.timeout(180)
+# host stalls (make test-stalls) stretch every wait in it (75-100 s measured under the emulator).
+@pytest.mark.timeout(240)
 def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
     daemon = xr_daemon
     _inject_iwer(browser)
@@ -152,29 +152,42 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
         # silent for longer than the stale limit: an operator squeezes again
         return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] in (["host_stall"], ["haptic_stale"])
 
-    # At the emulator's default severity a stall comes every 2 s or so, and one attempt needs
-    # about 1.5 s without one: up to eight attempts, each put back while disengaged.
-    for attempt in range(8):
-        if attempt:  # disengaged: put the controller back (the tool does not follow), press again
-            browser.execute_script("window.xrDevice.controllers.right.position.y -= 0.05;")
-        _engage(browser, daemon)
+    # The operator's hand moves in strokes of 2.5 cm, up then down; each stroke that ran engaged
+    # from start to end must move the tool 5 cm (x scale 2) along base z, and no sideways. At the
+    # emulator's default severity a stall comes every 2 s or so and cuts a stroke short: press
+    # again and make the next stroke, as an operator would (bounded: two whole strokes wanted).
+    strokes: list[list[float]] = []
+    for attempt in range(12):
+        if not browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged"):
+            _engage(browser, daemon)
         time.sleep(0.5)
+        disengaged_before = len(disengages_in(daemon["log"].read_text(errors="replace")))
         start = _tcp(browser)
-        browser.execute_script("window.xrDevice.controllers.right.position.y += 0.05;")  # WebXR up = base +z
+        up = 1.0 if attempt % 2 == 0 else -1.0
+        browser.execute_script(f"window.xrDevice.controllers.right.position.y += {0.025 * up};")  # WebXR up = base +z
         deadline = time.monotonic() + 10
-        moved = None
-        engaged = True
-        while time.monotonic() < deadline and engaged:
+        moved = [0.0, 0.0, 0.0]
+        while time.monotonic() < deadline:
             time.sleep(0.3)
             moved = [a - b for a, b in zip(_tcp(browser), start)]
-            if abs(moved[2] - 0.10) < 0.005:
+            if abs(moved[2] - 0.05 * up) < 0.003:
                 break
-            engaged = browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged")
-        if engaged or not stopped_by_the_machine():
+            if not browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged"):
+                break
+        time.sleep(0.3)  # a stall that froze the page just now shows in the log by then
+        # (the page's state lags the daemon after a stall: a stroke begun on a stale "engaged" ends
+        # disengaged with its disengage logged before the stroke, and is not a whole one either)
+        still = browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged")
+        if still and len(disengages_in(daemon["log"].read_text(errors="replace"))) == disengaged_before:
+            strokes.append([m * up for m in moved])  # a whole stroke, engaged throughout
+            if len(strokes) == 2:
+                break
+        elif not stopped_by_the_machine():
             break
     disengages = disengages_in(daemon["log"].read_text(errors="replace"))
-    assert moved is not None and abs(moved[2] - 0.10) < 0.005 and math.hypot(moved[0], moved[1]) < 0.005, \
-        (moved, disengages)
+    assert len(strokes) == 2, (strokes, disengages)
+    for moved in strokes:
+        assert abs(moved[2] - 0.05) < 0.003 and math.hypot(moved[0], moved[1]) < 0.003, (strokes, disengages)
 
     # Releasing the squeeze disengages.
     _squeeze(browser, 0)
