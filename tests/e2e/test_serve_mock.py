@@ -98,10 +98,20 @@ async def test_twin_streams_state_at_50_hz_with_consecutive_seq(daemon):
                 arrivals.append(time.monotonic())
                 seqs.append(message["seq"])
         stalled_s = daemon.host_stall_s() - stalled_s  # the time the host took from us all meanwhile
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        dropped = _gauge(daemon.metrics(), "grasplook_twin_dropped_frames")  # this client's, while connected
+    # Consecutive, except where the server says it dropped a state for this client: its outbox
+    # holds two, and the catch-up after a host stall can outrun a client the stall froze too.
+    missing = sum(b - a - 1 for a, b in zip(seqs, seqs[1:]))
+    assert all(b > a for a, b in zip(seqs, seqs[1:])) and missing == dropped, (seqs, dropped)
+    assert missing == 0 or stalled_s > 0, (seqs, dropped)
     rate_hz = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0] - stalled_s)
     assert 45.0 <= rate_hz <= 55.0, (rate_hz, stalled_s)
     assert daemon.terminate() == 0
+
+
+def _gauge(metrics_text: str, name: str) -> float:
+    (value,) = [float(line.split()[-1]) for line in metrics_text.splitlines() if line.startswith(name + " ")]
+    return value
 
 
 async def test_health_and_metrics(daemon):

@@ -39,8 +39,10 @@ async def test_dead_man_release_stops_following(harness):
 
 
 async def test_stale_input_holds_disengages_and_needs_reengage(harness):
-    await harness.engage_and_move()
-    stalls = harness.app.stalls.count
+    await harness.release()
+    await harness.play_engaged(lambda u: (-0.02 * u, 0.0, -0.01 * u), 0.6)
+    assert harness.app.control.engaged, harness.app.control.last_disengage
+    stalls = harness.app.stalls.count  # (the daemon runs in this loop: nothing happened in between)
     await asyncio.sleep(0.25)  # > stale_s without packets
     assert not harness.app.control.engaged
     # the sender stopped: its input went stale — unless a host stall froze us both meanwhile

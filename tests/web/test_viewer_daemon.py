@@ -78,8 +78,8 @@ def run_daemon(tmp_path, **extra_env):
 class HapticSender:
     """Releases, then holds the dead-man (bit 0) and moves the handle in a small circle, 200 Hz.
 
-    After a host stall disengaged it (the daemon's log says so), it lets go for 50 ms and
-    presses again, as an operator does; after any other disengage it keeps holding.
+    After the machine disengaged it (``carry_on``: the daemon's log says why), it lets go for
+    50 ms and presses again, as an operator does; after any other disengage it keeps holding.
 
     It runs in a process of its own under SCHED_FIFO 30 where permitted, as a haptic device's
     sender does (docs/deployment.md): a thread in this process, beside the browser driver, the
@@ -188,10 +188,14 @@ def test_viewer_on_the_real_daemon(browser, screenshot, daemon):
     # (the daemon wants the press after the engage) and move the handle.
     browser.find_element("id", "engage").click()
     wait_for(browser, "document.getElementById('reply').textContent === 'ok: engage'")
-    def after_a_host_stall() -> bool:
-        return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] == ["host_stall"]
+    def stopped_by_the_machine() -> bool:
+        # A host stall, or (seen once in a full suite under the emulator, not reproduced alone)
+        # the sender's packets late past the stale limit right after stalls: the daemon's verdict
+        # on a stale sender is tested in tests/safety; this test is about the page, and an
+        # operator presses again after either.
+        return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] in (["host_stall"], ["haptic_stale"])
 
-    sender = HapticSender(daemon["haptic_udp"], carry_on=after_a_host_stall)
+    sender = HapticSender(daemon["haptic_udp"], carry_on=stopped_by_the_machine)
     sender.start()
     try:
         q0 = browser.execute_script("return window.grasplookViewer.twin.state.robot.q")
@@ -202,8 +206,10 @@ def test_viewer_on_the_real_daemon(browser, screenshot, daemon):
             }})()""", 20)
         except AssertionError as exc:
             log = daemon["log"].read_text(errors="replace")
+            teleop = [line for line in log.splitlines() if any(w in line for w in ("engaged", "stale", "stall"))]
             raise AssertionError(f"{str(exc)[:400]}\ndisengages: {disengages_in(log)}\n"
-                                 f"sender re-presses: {sender.re_presses}\ndaemon log:\n{log[-3000:]}") from None
+                                 f"sender re-presses: {sender.re_presses}\nengage, stale and stall lines of the "
+                                 f"daemon's log:\n" + "\n".join(teleop[-40:])) from None
         assert moved, "the mock robot did not follow the haptic input"
         time.sleep(0.3)
         assert arm_pixels(screenshot("daemon-moving")) > 2000
