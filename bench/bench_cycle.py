@@ -143,7 +143,7 @@ def recording_counts(before: dict, after: dict) -> dict:
 
 
 def stop_operator(operator: subprocess.Popen | None) -> dict | None:
-    """Terminate the operator's process; the XR sender's JSON line (what it saw), if any."""
+    """Terminate a helper process (the operator, the camera viewer); its JSON line (what it saw), if any."""
     if operator is None:
         return None
     if operator.poll() is None:
@@ -203,12 +203,15 @@ def run(args: argparse.Namespace) -> dict:
     daemon = subprocess.Popen([sys.executable, "-m", "grasplook", "serve", "--ready-file", str(ready)], env=env,
                               stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     hogs: list[subprocess.Popen] = []
-    operator = None
-    sender = None
+    operator = viewer = None
+    sender = watched = None
     try:
         wait_for(lambda: ready.exists() or daemon.poll() is not None, 120, "the daemon")
         endpoints = json.loads(ready.read_text())
         wait_for(lambda: health(endpoints["health_url"])["robot"]["connected"], 30, "the robot connection")
+        if args.watch_cameras:  # the frames rendered and sent whether recorded or not
+            viewer = subprocess.Popen([sys.executable, str(ROOT / "bench" / "_camera_viewer.py"),
+                                       endpoints["twin_url"]], stdout=subprocess.PIPE, text=True, cwd=ROOT)
         operator = start_operator(args, endpoints, env)
         wait_for(lambda: operator.poll() is not None or health(endpoints["health_url"])["teleop"]["engaged"], 30,
                  "engaged teleop")
@@ -233,7 +236,7 @@ def run(args: argparse.Namespace) -> dict:
     finally:
         for process in hogs:
             process.terminate()
-        sender = stop_operator(operator)
+        sender, watched = stop_operator(operator), stop_operator(viewer)
         if sender is not None and sys.exc_info()[0] is not None:
             print(f"bench_cycle: the operator saw {json.dumps(sender)}", file=sys.stderr)
         daemon.send_signal(signal.SIGINT)
@@ -270,6 +273,7 @@ def run(args: argparse.Namespace) -> dict:
     cameras = {"fps": args.cameras, "record_hz": args.record_hz,
                "video": "two mock views (GRASPLOOK_VIDEO)" if args.cameras > 0 else "config.toml's [[video]]",
                "per_camera": camera_counts(before_health, after_health),
+               "watched": watched,
                "recorder": recording_counts(before_health, after_health)}
     return {
         "seconds": args.seconds, "perception": args.perception + (" (in thread)" if args.detector_in_thread else ""),
@@ -322,6 +326,9 @@ def main() -> None:
     parser.add_argument("--record-hz", type=float, default=0.0, metavar="HZ",
                         help="with --cameras: frames per second each camera writes to the session recording "
                              "(record_rate_hz; default 0 = none, then nothing is drawn: no client wants frames)")
+    parser.add_argument("--watch-cameras", action="store_true",
+                        help="a twin client opted in to every camera (bench/_camera_viewer.py), so that frames "
+                             "are rendered and sent with recording on or off alike")
     parser.add_argument("--json", type=Path, default=None, help="append the result as one JSON line")
     args = parser.parse_args()
     if args.record_hz and args.cameras <= 0:
@@ -360,7 +367,8 @@ def main() -> None:
           + "; recorded in the window per camera "
           + (", ".join(f"{k} {v['recorded']}" for k, v in c["per_camera"].items()) or "(none)")
           + f"; recorder in the window: {c['recorder']['messages']} messages, "
-            f"{c['recorder']['bytes_written'] / 1e6:.1f} MB, {c['recorder']['dropped']} dropped")
+            f"{c['recorder']['bytes_written'] / 1e6:.1f} MB, {c['recorder']['dropped']} dropped"
+          + (f"; camera viewer (whole run): {c['watched']}" if c.get("watched") else ""))
     if args.json is not None:
         with args.json.open("a") as f:
             f.write(json.dumps(result) + "\n")
