@@ -251,9 +251,10 @@ class Application:
         mock_ports = await self._start_mocks() if self.mock else {}
         self._build()
         self.tap.open({"robot_model": self.model.name, "hello": self.views.hello(False),
-                       "config": self.settings.model_dump(mode="json", exclude={"security"})})
-        if self.tap.recorder is not None:
-            self.video.set_recorder(self.tap.recorder.write)
+                       "config": self.settings.model_dump(mode="json", exclude={"security"})},
+                      video=any(entry.record_rate_hz > 0 for entry in self.settings.video))
+        if self.tap.video is not None:
+            self.video.set_recorder(self.tap.video_frame)  # JPEGs to the recorder's child process
         if self.perception.enabled:
             started = time.monotonic()
             # torch import and model load, before the robot connects; in a thread so that a

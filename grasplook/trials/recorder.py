@@ -12,6 +12,12 @@ after construction: a write error (disk full) stops the recording, is logged onc
 Layout::
 
     DIRECTORY/SESSION_ID/SESSION_ID-0000.mcap, -0001.mcap, ...
+    DIRECTORY/SESSION_ID/SESSION_ID-video-0000.mcap, ...   (the camera frames: video_recorder.py)
+
+A recorder given a ``series`` name writes its own run of parts beside the daemon's; the
+camera frames are such a series, written by a recorder in a child process, so that encoding
+them costs the control loop's process nothing. The reader reads every ``*.mcap`` of the
+directory (reader.py), so the series read back as one session.
 
 Every part is a complete MCAP file on its own (header, all schemas and channels, a
 ``grasplook_session`` metadata record), so Foxglove opens any one of them.
@@ -86,6 +92,10 @@ class SessionRecorder:
     ``hello`` message under key ``"hello"``); non-string values are stored as JSON.
     ``queue_max``: messages held for the writer thread before ``write()`` starts dropping.
     ``opener``: opens a part file for binary writing (tests inject a failing file).
+    ``series``: a name for a second run of parts in the same session directory
+    (``SESSION_ID-SERIES-0000.mcap``; stored in the metadata as ``series``).
+    ``extra_bytes``: the bytes another series of the session has written (also settable
+    after construction), counted against ``max_total_bytes``.
 
     Raises RecordingError if the directory or first file cannot be created.
     """
@@ -103,6 +113,8 @@ class SessionRecorder:
         compression: str = "zstd",
         fsync: bool = True,
         opener: Callable[[str], BinaryIO] | None = None,
+        series: str | None = None,
+        extra_bytes: Callable[[], int] | None = None,
     ) -> None:
         if max_bytes < 64 * 1024:
             raise ValueError(f"max_bytes must be at least 65536, got {max_bytes}")
@@ -118,12 +130,16 @@ class SessionRecorder:
         self._compression = _resolve_compression(compression)
         self._fsync = fsync
         self._opener = opener or (lambda path: open(path, "xb"))
+        self._stem = f"{self.session_id}-{series}" if series else self.session_id
+        self.extra_bytes = extra_bytes
         self._metadata = {
             "session_id": self.session_id,
             "started_unix_s": repr(time.time()),
             "started_monotonic_s": repr(time.monotonic()),
             "library": _LIBRARY,
         }
+        if series:
+            self._metadata["series"] = series
         for key, value in (metadata or {}).items():
             self._metadata[str(key)] = value if isinstance(value, str) else json.dumps(value, default=_json_default)
         self._encode = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_json_default).encode
@@ -168,6 +184,11 @@ class SessionRecorder:
     @property
     def recording(self) -> bool:
         return self._accepting
+
+    @property
+    def queue_len(self) -> int:
+        """Messages waiting for the writer thread (cheaper than ``status``)."""
+        return len(self._queue)
 
     @property
     def status(self) -> RecorderStatus:
@@ -278,7 +299,7 @@ class SessionRecorder:
         from mcap.writer import CompressionType, Writer
 
         self._part += 1
-        path = self.session_dir / f"{self.session_id}-{self._part:04d}.mcap"
+        path = self.session_dir / f"{self._stem}-{self._part:04d}.mcap"
         self._file = self._opener(str(path))
         self.files.append(path)
         self._writer = Writer(
@@ -312,7 +333,8 @@ class SessionRecorder:
     def _maybe_roll(self) -> None:
         assert self._file is not None  # a part is open
         size = self._file.tell()
-        if self._max_total_bytes is not None and self._closed_bytes + size >= self._max_total_bytes:
+        total = self._closed_bytes + size + (self.extra_bytes() if self.extra_bytes is not None else 0)
+        if self._max_total_bytes is not None and total >= self._max_total_bytes:
             self._finish_part()
             self._stop_with(f"max_total_bytes {self._max_total_bytes} reached")
             log.warning("recording: stopped, session %s reached max_total_bytes", self.session_dir)

@@ -4,6 +4,10 @@ The spine calls one method per thing that happens (a haptic sample, an RTDE pack
 a gripper change, detections, an event); each is a no-op while no recording is open, so the
 hot path pays one attribute test when recording is off. The channels and their fields:
 grasplook/trials/channels.py (docs/trials.md).
+
+Camera frames (``video/<camera id>``) go to a recorder of their own in a child process
+(video_recorder.py), started with the session when a camera records: the daemon's process
+only hands their JPEG bytes over.
 """
 
 from __future__ import annotations
@@ -15,8 +19,12 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from grasplook.kinematics.rotations import rows_to_rotvec
 from grasplook.trials.errors import RecordingError
 from grasplook.trials.recorder import SessionRecorder
+from grasplook.trials.video_recorder import VideoRecorderProcess
 
 log = logging.getLogger("grasplook.trials.tap")
+
+#: The video child's last flush and summary, well within the daemon's shutdown bound (app.py)
+VIDEO_CLOSE_TIMEOUT_S = 3.0
 
 
 class RecordingTap:
@@ -27,10 +35,12 @@ class RecordingTap:
         self.session_id = session_id
         self._tcp_pose = tcp_pose
         self.recorder: SessionRecorder | None = None
+        self.video: VideoRecorderProcess | None = None
         self._tool_rotvec: tuple | None = None  # the tool rotation held since the last engage
 
-    def open(self, metadata: Mapping[str, Any]) -> None:
-        """Start the session recording if `[recording] enabled`; a failure is logged and recording stays off."""
+    def open(self, metadata: Mapping[str, Any], *, video: bool = False) -> None:
+        """Start the session recording if `[recording] enabled`, and the video recorder's child
+        when ``video`` (a camera records); a failure is logged and that part stays off."""
         r = self.settings
         if not r.enabled:
             return
@@ -41,15 +51,37 @@ class RecordingTap:
             log.info("recording this session to %s", self.recorder.session_dir)
         except RecordingError as exc:
             log.error("recording disabled: %s", exc)
+            return
+        if video:
+            try:
+                self.video = VideoRecorderProcess(r.directory, self.session_id, max_bytes=r.max_bytes,
+                                                  flush_interval_s=r.flush_interval_s)
+                self.recorder.extra_bytes = self.video.bytes_written  # one max_total_bytes for both
+            except RecordingError as exc:
+                log.error("camera recording disabled: %s", exc)
 
     @property
     def status(self) -> dict:
-        return self.recorder.status.as_dict() if self.recorder is not None else {"recording": False}
+        if self.recorder is None:
+            return {"recording": False}
+        status = self.recorder.status.as_dict()
+        if self.video is not None:
+            status["video"] = self.video.status.as_dict()
+        return status
 
     def close(self) -> None:
-        """Blocking (flushes and closes the file): call it from a thread."""
+        """Blocking (flushes and closes the files, waits for the video child): call it from a thread."""
+        if self.video is not None:
+            self.video.close(VIDEO_CLOSE_TIMEOUT_S)
         if self.recorder is not None:
             self.recorder.close()
+
+    def video_frame(self, channel: str, t_s: float, jpeg: bytes) -> None:
+        """A camera's recorded frame (its worker thread): to the child, while the session records
+        (not after ``max_total_bytes`` or a write error stopped it)."""
+        rec, video = self.recorder, self.video
+        if video is not None and rec is not None and rec.recording:
+            video.write(channel, t_s, jpeg)
 
     # --- one method per channel ------------------------------------------------------------
     def haptic(self, sample, reply=None) -> None:

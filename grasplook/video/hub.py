@@ -50,7 +50,8 @@ class VideoHub:
         self._loop, self._broadcast, self._wanted = loop, broadcast, wanted
 
     def set_recorder(self, write: Record | None) -> None:
-        """``write(channel, t_s, message)``: a SessionRecorder's ``write`` (thread-safe, never blocks)."""
+        """``write(channel, t_s, jpeg)``: the recording tap's ``video_frame`` (thread-safe, never blocks
+        for long; the JPEG goes to the video recorder's child process)."""
         self._record = write
 
     def start(self) -> None:
@@ -85,7 +86,7 @@ class VideoHub:
         except RuntimeError:  # the loop closed during shutdown
             pass
 
-    def _write_record(self, channel: str, t_s: float, message: dict) -> None:
+    def _write_record(self, channel: str, t_s: float, jpeg: bytes) -> None:
         write = self._record
         if write is not None:
-            write(channel, t_s, message)
+            write(channel, t_s, jpeg)

@@ -11,6 +11,9 @@ docs/benchmarks.md, "Control cycle under load")::
         └── VideoSourceError / no frame for stall_s: available=false + reason, wait (0.5 s doubling to 10 s)
 
 Nothing is decoded or encoded while no client wants the camera and no recording is due.
+A recorded frame is handed on as the finished JPEG (``record(channel, t_s, jpeg)``): the session's
+video recorder queues it for its child process, which base64- and JSON-encodes and writes it
+(grasplook/trials/video_recorder.py); nothing of that runs in the daemon's process.
 Raw frames are encoded in a child process of the camera's own (encoder.py; `encode_in_child`,
 on in the daemon), so the work per frame on this thread is a hand-over, short and bounded.
 A failing camera only ever affects its own thread: the others and the control loop go on.
@@ -18,7 +21,6 @@ A failing camera only ever affects its own thread: the others and the control lo
 
 from __future__ import annotations
 
-import base64
 import collections
 import logging
 import os
@@ -26,6 +28,7 @@ import threading
 import time
 from typing import Callable
 
+from grasplook.trials.video_frames import compressed_image
 from grasplook.video.encoder import EncoderProcess
 from grasplook.video.errors import VideoSourceError
 from grasplook.video.header import FrameHeader, encode_frame
@@ -42,7 +45,10 @@ BACKOFF_MAX_S = 10.0
 
 SourceFactory = Callable[[threading.Event], VideoSource]
 Publish = Callable[[int, bytes], None]
-Record = Callable[[str, float, dict], None]
+#: ``record(channel, t_s, jpeg)``: never blocks for long, never raises (VideoRecorderProcess.write)
+Record = Callable[[str, float, bytes], None]
+
+__all__ = ["CameraWorker", "Publish", "Record", "SourceFactory", "compressed_image", "lower_thread_priority"]
 
 
 def lower_thread_priority() -> None:
@@ -58,13 +64,6 @@ def lower_thread_priority() -> None:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), THREAD_NICENESS)
     except (AttributeError, OSError):  # not on this platform, or not permitted: carry on
         pass
-
-
-def compressed_image(camera_id: str, t_s: float, jpeg: bytes) -> dict:
-    """A foxglove.CompressedImage message in its JSON encoding (``data`` in base64)."""
-    sec = int(t_s)
-    return {"timestamp": {"sec": sec, "nsec": int(round((t_s - sec) * 1e9)) % 1_000_000_000},
-            "frame_id": camera_id, "data": base64.b64encode(jpeg).decode("ascii"), "format": "jpeg"}
 
 
 class CameraWorker:
@@ -215,8 +214,7 @@ class CameraWorker:
                 self._sent_s.append(now_s)
             if to_record and self.record is not None and record_period_s is not None:
                 next_record_s = max(next_record_s + record_period_s, now_s - record_period_s)
-                t_s = capture.t_monotonic_s
-                self.record(f"video/{s.id}", t_s, compressed_image(s.id, t_s, jpeg))
+                self.record(f"video/{s.id}", capture.t_monotonic_s, jpeg)
                 self.recorded += 1
 
     def _encode(self, image, **kwargs) -> bytes:

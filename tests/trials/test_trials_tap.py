@@ -44,3 +44,29 @@ def test_channels_round_trip(tmp_path):
     assert [e for _, e in rec.channel("events")] == [{"event": "engage", "reason": "button"},
                                                      {"event": "scale", "value": "3"}]
     assert rec.channel("detections")[0][1] == {"objects": [{"id": 1}]}
+
+
+def test_camera_frames_go_to_the_video_child_and_read_back_with_the_session(tmp_path):
+    import base64
+
+    tap = RecordingTap(RecordingSettings(directory=str(tmp_path), flush_interval_s=0.2), "cams",
+                       lambda q: (0.0,) * 6)
+    tap.open({"robot_model": "ur5e"}, video=True)
+    assert tap.video is not None and tap.status["video"]["recording"] is True
+    tap.robot(robot_state(1.0))
+    tap.video_frame("video/wrist", 1.01, b"\xff\xd8frame")
+    tap.close()
+    assert tap.status["video"]["frames"] == 1 and tap.status["video"]["dropped"] == 0
+    rec = read_recording(tap.recorder.session_dir)
+    assert rec.problems == [] and len(rec.channel("robot")) == 1
+    ((t_s, frame),) = rec.channel("video/wrist")
+    assert t_s == 1.01 and base64.b64decode(frame["data"]) == b"\xff\xd8frame" and frame["frame_id"] == "wrist"
+
+
+def test_no_video_child_unless_a_camera_records(tmp_path):
+    tap = RecordingTap(RecordingSettings(directory=str(tmp_path)), "nocams", lambda q: (0.0,) * 6)
+    tap.open({"robot_model": "ur5e"})
+    tap.video_frame("video/wrist", 1.0, b"\xff\xd8")  # ignored: nothing records video
+    tap.close()
+    assert tap.video is None and "video" not in tap.status
+    assert [p.name for p in tap.recorder.session_dir.iterdir()] == ["nocams-0000.mcap"]

@@ -18,6 +18,7 @@ from grasplook.video.header import decode_frame
 from grasplook.video.hub import VideoHub
 from grasplook.video.settings import VideoSettings
 from grasplook.video.sources import Capture, VideoSource, now_pair
+from grasplook.video.worker import compressed_image
 
 
 async def _collect(hub: VideoHub, seconds: float, wanted=lambda index: True) -> list:
@@ -109,19 +110,27 @@ async def test_nothing_is_decoded_or_sent_while_nobody_wants_it():
     assert hub.workers[0].available  # drained frames still show the camera alive
 
 
-async def test_recording_at_its_own_rate_as_compressed_images():
+async def test_recording_at_its_own_rate_hands_over_the_jpeg():
     entries = (VideoSettings(id="rec", source="mock:tool", fps=50.0, record_rate_hz=5.0),)
     hub = VideoHub(entries, lambda entry, stop: _Flaky(10_000))
     written: list = []
-    hub.set_recorder(lambda channel, t_s, message: written.append((channel, t_s, message)))
+    started_s = time.monotonic()
+    hub.set_recorder(lambda channel, t_s, jpeg: written.append((channel, t_s, jpeg)))
     frames = await _collect(hub, 1.0, wanted=lambda index: False)
     assert frames == []
     assert 3 <= len(written) <= 7, len(written)
-    channel, t_s, message = written[-1]
-    assert channel == "video/rec" and set(message) == {"timestamp", "frame_id", "data", "format"}
+    channel, t_s, jpeg = written[-1]
+    # the finished JPEG as bytes: base64 and JSON happen in the video recorder's child
+    assert channel == "video/rec" and isinstance(jpeg, bytes) and jpeg[:2] == b"\xff\xd8"
+    assert started_s <= t_s <= time.monotonic()  # the capture time, on the monotonic clock
+
+
+def test_compressed_image_is_the_foxglove_message():
+    message = compressed_image("rec", 12.25, b"\xff\xd8xyz")
+    assert set(message) == {"timestamp", "frame_id", "data", "format"}
     assert message["format"] == "jpeg" and message["frame_id"] == "rec"
-    assert message["timestamp"]["sec"] + message["timestamp"]["nsec"] * 1e-9 == pytest.approx(t_s, abs=1e-6)
-    assert base64.b64decode(message["data"])[:2] == b"\xff\xd8"
+    assert message["timestamp"] == {"sec": 12, "nsec": 250_000_000}
+    assert base64.b64decode(message["data"]) == b"\xff\xd8xyz"
 
 
 async def test_realsense_entries_share_the_perception_frames():
