@@ -3,12 +3,19 @@
 A daemon that crashed (or is still running) leaves a part file without its summary and
 footer, possibly cut inside a record. ``read_recording`` reads every record up to the cut
 and reports where it stopped in ``Recording.problems``; it never needs the summary.
+
+A session directory holds one or more series of parts: the daemon's (``SESSION_ID-0000.mcap``,
+...) and the camera frames' (``SESSION_ID-video-0000.mcap``, ..., written by the video
+recorder's child process). In name order the daemon's parts come first, so the session's
+metadata is theirs; each series is in time order per channel, and a channel that more than one
+series holds is merged by time.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import struct
 from pathlib import Path
 from typing import IO, Iterable, Iterator, cast
@@ -20,7 +27,8 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 @dataclasses.dataclass
 class Recording:
-    """Messages of one session, per channel, in file order (which is time order per channel).
+    """Messages of one session, per channel, in file order (which is time order per channel;
+    a channel found in more than one series of parts is merged by time).
 
     ``messages[channel]`` is a list of ``(t_s, message_dict)``; ``metadata`` is the first
     part's ``grasplook_session`` record (string values, JSON where the recorder encoded them);
@@ -73,9 +81,11 @@ class _ExactReader:
 
 
 def session_groups(path: str | Path) -> list[list[Path]]:
-    """The sessions under a path: a ``.mcap`` file is one session; a directory holding part
-    files is one session (parts in name order); a directory of session directories is one
-    session per subdirectory. Raises SessionReadError if nothing is found."""
+    """The sessions under a path: a ``.mcap`` file is one session (that part alone: a session's
+    camera frames are in its ``-video-`` parts, so name the directory to read them too); a
+    directory holding part files is one session (parts in name order: the daemon's series, then
+    the cameras'); a directory of session directories is one session per subdirectory. Raises
+    SessionReadError if nothing is found."""
     path = Path(path)
     if path.is_file():
         return [[path]]
@@ -153,6 +163,12 @@ def iter_file(path: Path, channels: Iterable[str] | None, problems: list[str],
         problems.append(f"{path}: {bad_json} message(s) were not valid JSON and were skipped")
 
 
+def part_series(path: Path) -> str:
+    """The series a part file belongs to: its name without the part number
+    (``S-0003.mcap`` → ``S``, ``S-video-0000.mcap`` → ``S-video``)."""
+    return re.sub(r"-\d{4,}$", "", path.stem)
+
+
 def read_recording(paths: list[Path] | str | Path, channels: Iterable[str] | None = None) -> Recording:
     """Read one session (its part files, in order). ``channels`` limits what is decoded."""
     if not isinstance(paths, list):
@@ -164,9 +180,17 @@ def read_recording(paths: list[Path] | str | Path, channels: Iterable[str] | Non
     messages: dict[str, list[tuple[float, dict]]] = {}
     problems: list[str] = []
     metadata: dict[str, str] = {}
+    series_of: dict[str, set[str]] = {}  # channel → the series of parts it came from
     for path in paths:
+        series, seen = part_series(Path(path)), set()
         for topic, t_s, message in iter_file(Path(path), channels, problems, metadata):
             messages.setdefault(topic, []).append((t_s, message))
+            seen.add(topic)
+        for topic in seen:
+            series_of.setdefault(topic, set()).add(series)
+    for topic, series_set in series_of.items():
+        if len(series_set) > 1:
+            messages[topic].sort(key=lambda entry: entry[0])  # stable: equal times keep file order
     name = metadata.get("session_id") or Path(paths[0]).parent.name or Path(paths[0]).stem
     return Recording(name=name, paths=[Path(p) for p in paths], metadata=metadata,
                      messages=messages, problems=problems)

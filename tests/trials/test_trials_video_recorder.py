@@ -187,3 +187,15 @@ def test_a_directory_it_cannot_create_shows_in_status(tmp_path):
     rec.write("video/wrist", 1.0, jpeg(0))
     wait_for(lambda: rec.status.dropped == 1)
     assert rec.close().dropped == 1
+
+
+def test_a_channel_in_two_series_is_merged_by_time(tmp_path):
+    # e.g. a session whose first frames went into the daemon's parts: one channel, two series
+    with SessionRecorder(tmp_path, session_id="m", fsync=False) as main, \
+            SessionRecorder(tmp_path, session_id="m", fsync=False, series="video") as video:
+        for i in range(10):
+            (main if i % 2 else video).write("events", 1.0 + i, {"event": "tick", "i": i})
+    assert sorted(p.name for p in main.session_dir.iterdir()) == ["m-0000.mcap", "m-video-0000.mcap"]
+    recording = read_recording(main.session_dir)
+    assert [m["i"] for _, m in recording.channel("events")] == list(range(10))
+    assert "series" not in recording.metadata  # the daemon's part comes first
