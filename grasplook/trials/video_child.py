@@ -57,7 +57,7 @@ def serve(conn, counters, error, options: dict) -> None:
     from grasplook import logs
     from grasplook.trials.errors import RecordingError
     from grasplook.trials.recorder import SessionRecorder
-    from grasplook.video.worker import lower_thread_priority
+    from grasplook.video.priority import lower_thread_priority
     from grasplook.vision.runtime.child import set_process_name
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)

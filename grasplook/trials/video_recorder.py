@@ -14,6 +14,11 @@ it in ``status.dropped``); a write error in the child stops its recording, is lo
 shows in ``status.error``; ``close()`` writes what is queued and waits for the child to finish
 its file. A daemon killed outright leaves the child to see the pipe close and finish the file
 itself; a child killed outright leaves a part cut off at its last flush, readable as today's.
+
+The child is spawned (as every child of the daemon: it has threads) by the sender thread when
+the first frame arrives, like the JPEG encoder children: by then the daemon has pinned its
+control thread and published the helpers' CPUs, which the child moves to; and a session whose
+cameras never deliver a frame starts no process.
 """
 
 from __future__ import annotations
@@ -82,8 +87,9 @@ class VideoRecorderProcess:
 
     ``max_bytes``, ``flush_interval_s``, ``compression``, ``fsync``: as SessionRecorder's, for
     the child's parts. ``metadata``: extra string values for the parts' ``grasplook_session``
-    record. Raises RecordingError when the child cannot be started; a failure to create the
-    file in the child shows in ``status.error`` instead (the child starts without waiting).
+    record. Raises RecordingError only when no shared memory can be had for the counters; a
+    child that cannot be started, or that cannot create its file, shows in ``status.error``
+    instead, and its frames are dropped and counted.
     """
 
     def __init__(self, directory: str | os.PathLike, session_id: str, *, max_bytes: int = 256 * 2**20,
@@ -91,26 +97,22 @@ class VideoRecorderProcess:
                  metadata: Mapping[str, Any] | None = None, max_queued_bytes: int = MAX_QUEUED_BYTES) -> None:
         from grasplook.vision.runtime.child import spawn_context
 
+        if max_queued_bytes <= 0:
+            raise ValueError(f"max_queued_bytes must be positive, got {max_queued_bytes}")
         self.session_dir = Path(directory) / session_id
         self.session_id = session_id
         self._max_queued_bytes = int(max_queued_bytes)
-        options = {"directory": str(directory), "session_id": session_id, "max_bytes": int(max_bytes),
+        self._options = {"directory": str(directory), "session_id": session_id, "max_bytes": int(max_bytes),
                    "flush_interval_s": float(flush_interval_s), "compression": compression, "fsync": fsync,
                    "metadata": dict(metadata or {}), **_log_options()}
-        context = spawn_context()
-        self._counters = context.Array("q", COUNTERS, lock=False)
-        self._error = context.Array("c", ERROR_BYTES, lock=False)
-        reader, self._conn = context.Pipe(duplex=False)
-        self._process = context.Process(target=serve, args=(reader, self._counters, self._error, options),
-                                        name="grasplook-video-recorder", daemon=True)
-        try:
-            self._process.start()
+        self._context = spawn_context()
+        try:  # shared memory for the child's counters
+            self._counters = self._context.Array("q", COUNTERS, lock=False)
+            self._error = self._context.Array("c", ERROR_BYTES, lock=False)
         except OSError as exc:
-            self._conn.close()
-            raise RecordingError(f"recording: cannot start the video recorder process: {exc}") from exc
-        finally:
-            reader.close()
-        _widen_pipe(self._conn.fileno())
+            raise RecordingError(f"recording: no shared memory for the video recorder: {exc}") from exc
+        self._process: Any = None  # multiprocessing's SpawnProcess, once the first frame came
+        self._start_error: str | None = None
         self._queue: collections.deque[tuple[str, float, bytes]] = collections.deque()
         self._queued_bytes = 0
         self._wake = threading.Condition()
@@ -148,16 +150,17 @@ class VideoRecorderProcess:
         c = self._counters
         files = int(c[FILES])
         error = bytes(self._error[:]).split(b"\0", 1)[0].decode(errors="replace") or None
-        exitcode = self._process.exitcode
+        exitcode = self._process.exitcode if self._process is not None else None
         if error is None and exitcode is not None and not c[FINISHED]:
             error = f"the video recorder process exited (code {exitcode})"
+        error = error or self._start_error
         writing = files > 0 and not c[FINISHED] and exitcode is None
         dropped = self._dropped + int(c[DROPPED])
         if exitcode is not None:  # what was in the pipe when the child ended is lost too
             dropped += max(0, self._sent - int(c[MESSAGES]) - int(c[DROPPED]))
         return VideoRecorderStatus(
             recording=self._accepting and not self._child_gone and exitcode is None and error is None,
-            pid=self._process.pid,
+            pid=self._process.pid if self._process is not None else None,
             path=str(self.session_dir / f"{self.session_id}-video-{files - 1:04d}.mcap") if writing else None,
             files=files, bytes_written=int(c[BYTES]), frames=int(c[MESSAGES]), sent=self._sent,
             dropped=dropped, queued=len(self._queue), error=error)
@@ -171,6 +174,8 @@ class VideoRecorderProcess:
             self._closing = True
             self._wake.notify()
         self._thread.join(max(0.0, deadline_s - time.monotonic()))
+        if self._process is None:  # no frame ever came (or it never started): nothing to wait for
+            return self.status
         self._process.join(max(0.0, deadline_s - time.monotonic()))
         if self._process.is_alive():
             log.error("recording: the video recorder did not finish within %.1f s; stopping it "
@@ -191,8 +196,26 @@ class VideoRecorderProcess:
 
     # -- the sender thread --------------------------------------------------------------
 
+    def _start_child(self):
+        """Spawn the child; its end of the pipe. None (and the reason in status) when it fails."""
+        reader, conn = self._context.Pipe(duplex=False)
+        self._process = self._context.Process(target=serve, args=(reader, self._counters, self._error, self._options),
+                                              name="grasplook-video-recorder", daemon=True)
+        try:
+            self._process.start()
+        except OSError as exc:
+            self._process = None
+            conn.close()
+            self._start_error = f"cannot start the video recorder process: {exc}"
+            log.error("recording: %s; camera frames are dropped and counted", self._start_error)
+            return None
+        finally:
+            reader.close()
+        _widen_pipe(conn.fileno())
+        return conn
+
     def _send_loop(self) -> None:
-        conn = self._conn
+        conn = None
         try:
             while True:
                 with self._wake:
@@ -202,18 +225,23 @@ class VideoRecorderProcess:
                         break  # closing, and everything is sent
                     channel, t_s, jpeg = self._queue.popleft()
                     self._queued_bytes -= len(jpeg)
+                if conn is None and (conn := self._start_child()) is None:
+                    self._lost_child(1)
+                    return
                 try:
                     conn.send_bytes(pack_frame(channel, t_s, jpeg))  # blocks while the child is behind
                 except (OSError, ValueError):
                     self._lost_child(1)
                     return
                 self._sent += 1
-            try:
-                conn.send_bytes(b"")  # the end marker: the child finishes its file
-            except (OSError, ValueError):
-                pass
+            if conn is not None:
+                try:
+                    conn.send_bytes(b"")  # the end marker: the child finishes its file
+                except (OSError, ValueError):
+                    pass
         finally:
-            conn.close()
+            if conn is not None:
+                conn.close()
 
     def _lost_child(self, in_flight: int) -> None:
         with self._wake:
@@ -221,6 +249,6 @@ class VideoRecorderProcess:
             self._dropped += in_flight + len(self._queue)
             self._queue.clear()
             self._queued_bytes = 0
-        if not self._closing:
+        if not self._closing and self._process is not None:
             log.error("recording: the video recorder process is gone (exit code %s); camera frames are "
                       "dropped and counted from now on", self._process.exitcode)

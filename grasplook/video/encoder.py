@@ -17,7 +17,7 @@ from grasplook.video.jpeg import encode_jpeg
 
 
 def _serve(conn) -> None:
-    from grasplook.video.worker import lower_thread_priority
+    from grasplook.video.priority import lower_thread_priority
     from grasplook.vision.runtime.child import requests
 
     lower_thread_priority()

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import collections
 import logging
-import os
 import threading
 import time
 from typing import Callable
@@ -33,12 +32,12 @@ from grasplook.video.encoder import EncoderProcess
 from grasplook.video.errors import VideoSourceError
 from grasplook.video.header import FrameHeader, encode_frame
 from grasplook.video.jpeg import encode_jpeg, shrunk_size
+from grasplook.video.priority import THREAD_NICENESS, lower_thread_priority
 from grasplook.video.settings import VideoSettings
 from grasplook.video.sources import VideoSource
 
 log = logging.getLogger("grasplook.video")
 
-THREAD_NICENESS = 10
 STALL_S = 2.0
 BACKOFF_INITIAL_S = 0.5
 BACKOFF_MAX_S = 10.0
@@ -48,22 +47,8 @@ Publish = Callable[[int, bytes], None]
 #: ``record(channel, t_s, jpeg)``: never blocks for long, never raises (VideoRecorderProcess.write)
 Record = Callable[[str, float, bytes], None]
 
-__all__ = ["CameraWorker", "Publish", "Record", "SourceFactory", "compressed_image", "lower_thread_priority"]
-
-
-def lower_thread_priority() -> None:
-    """Nice +10 and never real-time, for a process that only renders or encodes (the mock
-    video views' children: a GIL of their own, so nothing waits on them); off the control
-    CPU when the daemon pinned one. Not SCHED_IDLE like perception's children: the operator
-    watches these streams, and an idle class would freeze them whenever anything is busy."""
-    from grasplook.realtime import leave_realtime, off_the_control_cpu
-
-    leave_realtime()
-    off_the_control_cpu()
-    try:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), THREAD_NICENESS)
-    except (AttributeError, OSError):  # not on this platform, or not permitted: carry on
-        pass
+__all__ = ["CameraWorker", "Publish", "Record", "SourceFactory", "THREAD_NICENESS", "compressed_image",
+           "lower_thread_priority"]
 
 
 class CameraWorker:

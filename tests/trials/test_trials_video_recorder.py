@@ -182,11 +182,24 @@ def test_a_directory_it_cannot_create_shows_in_status(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     rec = recorder(blocker)
-    wait_for(lambda: rec.status.error is not None)
-    assert "cannot create" in rec.status.error and not rec.status.recording
-    rec.write("video/wrist", 1.0, jpeg(0))
-    wait_for(lambda: rec.status.dropped == 1)
-    assert rec.close().dropped == 1
+    try:
+        assert rec.status.pid is None  # no child until the first frame
+        rec.write("video/wrist", 1.0, jpeg(0))
+        wait_for(lambda: rec.status.error is not None)
+        assert "cannot create" in rec.status.error and not rec.status.recording
+        wait_for(lambda: rec.status.dropped == 1)  # the frame the child never wrote
+        rec.write("video/wrist", 2.0, jpeg(1))
+        wait_for(lambda: rec.status.dropped == 2)
+    finally:
+        status = rec.close()
+    assert status.dropped == 2 and status.frames == 0
+
+
+def test_closing_before_any_frame_starts_no_child(tmp_path):
+    rec = recorder(tmp_path)
+    status = rec.close()
+    assert status.pid is None and status.error is None and status.files == 0
+    assert not (tmp_path / "s").exists()
 
 
 def test_a_channel_in_two_series_is_merged_by_time(tmp_path):

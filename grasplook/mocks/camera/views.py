@@ -25,8 +25,8 @@ import numpy as np
 
 from grasplook.video.errors import VideoSourceError
 from grasplook.video.jpeg import shrunk_size
+from grasplook.video.priority import lower_thread_priority
 from grasplook.video.sources import Capture, Pacer, VideoSource, now_pair
-from grasplook.video.worker import lower_thread_priority
 from grasplook.vision.runtime.child import ChildWorker, requests
 
 #: The mock renderer is a CPU ray-caster: views are drawn at most this wide.
