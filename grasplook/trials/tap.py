@@ -6,8 +6,8 @@ hot path pays one attribute test when recording is off. The channels and their f
 grasplook/trials/channels.py (docs/trials.md).
 
 Camera frames (``video/<camera id>``) go to a recorder of their own in a child process
-(video_recorder.py), started with the session when a camera records: the daemon's process
-only hands their JPEG bytes over.
+(video_recorder.py), set up with the session when a camera records (its process spawned with
+the first frame): the daemon's process only hands their JPEG bytes over.
 """
 
 from __future__ import annotations

@@ -103,8 +103,8 @@ class VideoRecorderProcess:
         self.session_id = session_id
         self._max_queued_bytes = int(max_queued_bytes)
         self._options = {"directory": str(directory), "session_id": session_id, "max_bytes": int(max_bytes),
-                   "flush_interval_s": float(flush_interval_s), "compression": compression, "fsync": fsync,
-                   "metadata": dict(metadata or {}), **_log_options()}
+                         "flush_interval_s": float(flush_interval_s), "compression": compression,
+                         "fsync": fsync, "metadata": dict(metadata or {}), **_log_options()}
         self._context = spawn_context()
         try:  # shared memory for the child's counters
             self._counters = self._context.Array("q", COUNTERS, lock=False)
@@ -203,7 +203,7 @@ class VideoRecorderProcess:
                                               name="grasplook-video-recorder", daemon=True)
         try:
             self._process.start()
-        except OSError as exc:
+        except Exception as exc:  # OSError (no processes left), or a bug: frames are counted, not lost silently
             self._process = None
             conn.close()
             self._start_error = f"cannot start the video recorder process: {exc}"
@@ -215,6 +215,13 @@ class VideoRecorderProcess:
         return conn
 
     def _send_loop(self) -> None:
+        try:
+            self._send_frames()
+        except Exception:  # a bug here must not go unnoticed; the frames from now on are counted
+            log.exception("recording: the video recorder's sender thread crashed")
+            self._lost_child(0)
+
+    def _send_frames(self) -> None:
         conn = None
         try:
             while True:
