@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
@@ -160,7 +161,8 @@ _DAEMON = textwrap.dedent("""
 def test_a_killed_daemon_leaves_the_child_to_finish_its_file(tmp_path):
     script = tmp_path / "daemon.py"
     script.write_text(_DAEMON)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.getcwd(), os.environ.get("PYTHONPATH", "")])}
+    root = str(Path(__file__).resolve().parents[2])  # this checkout's grasplook, in the subprocess too
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
     run = subprocess.run([sys.executable, str(script), str(tmp_path)], capture_output=True, text=True,
                          timeout=60, env=env)
     assert run.returncode == -signal.SIGKILL, run.stderr
