@@ -150,7 +150,8 @@ class Application:
             gripper_threshold=s.gripper.change_threshold, fixed_tool_rotation=fixed,
             tool_rotation_at=self.tcp.rotation_rows, tool_position_at=self.tcp.position_m,
             on_event=self._on_event, on_target=self.tap.target, clock=time.monotonic,
-            stall_between=self.stalls.stall_between, stall_fault_min_s=s.robot.watchdog_s / 2)
+            stall_between=self.stalls.stall_between, stall_fault_min_s=s.robot.watchdog_s / 2,
+            vcpu_stall_between=self.stalls.vcpu_stall_between)
         self.force = ForceLink(ForceRenderer(s.force_feedback, self.workspace), control=self.control,
                                mapper=self.mapper, haptic2base_rotation=s.mapping.haptic2base_rotation,
                                tool_position_at=self.tcp.position_m, robot=self.robot, gripper=self.gripper)

@@ -17,6 +17,14 @@ frozen or not scheduled inside this machine). Both stop the arm the same way.
 
 :meth:`StallMonitor.check` does the same from the control loop's thread, so a stall that
 ended a moment ago is known even when the loop runs before the monitor's thread wakes.
+
+The host may also take one of the VM's CPUs and not the other: the daemon runs on, and
+whatever ran on that CPU — the operator's sender on the same machine, the mock robot — stops
+for ~100 ms. The daemon sees only the silence (input gone stale). The host's steal time of that
+one CPU (``/proc/stat`` ``cpuN``) tells it: :meth:`StallMonitor.vcpu_stall_between` finds a CPU
+whose steal rose by the silence, and the stall is counted as kind ``vcpu``. The guest accounts
+a CPU's steal only once the CPU runs again, so the question is asked again for a moment after
+the silence (teleop/control.py waits for the answer before naming the disengage).
 """
 
 from __future__ import annotations
@@ -34,8 +42,10 @@ log = logging.getLogger(__name__)
 CPU_FRACTION = 0.5      # a gap over which the process used less CPU than this share was a stall
 STEAL_FRACTION = 0.5    # steal (per CPU) at least this share of the gap: the VM's host took it
 STEAL_READ_EVERY_S = 0.5
-ADVICE = ("the host took this machine off its CPUs (a VM on shared CPUs, or a frozen cgroup); the arm was stopped "
-          "by its watchdog and the operator must release and press the engage button again. For teleoperation "
+CPU_STEAL_READ_EVERY_S = 0.05  # per-CPU steal samples kept for vcpu_stall_between (~20 µs a read)
+CPU_STEAL_KEEP = 64            # ~3 s of them
+ADVICE = ("the host took this machine off its CPUs, or one of them (a VM on shared CPUs, or a frozen cgroup); the "
+          "arm was stopped and the operator must release and press the engage button again. For teleoperation "
           "give the VM dedicated CPUs (CPU pinning, no overcommit) or run the daemon on bare metal "
           "(docs/deployment.md, Host stalls)")
 
@@ -46,6 +56,8 @@ class Stall:
     end_s: float             # monotonic: the first moment after
     cpu_s: float             # CPU time the whole process used over the gap
     steal_s: float | None    # the host's steal time over the gap, per CPU (None: not readable)
+    cpu_steal_s: float | None = None  # the most any one CPU's steal rose over the gap
+    cpu: int | None = None   # a ``vcpu`` stall: the CPU the host took (the daemon ran on the others)
 
     @property
     def duration_s(self) -> float:
@@ -53,19 +65,30 @@ class Stall:
 
     @property
     def kind(self) -> str:
-        """``vm`` (the host's steal time accounts for it) or ``guest`` (frozen or not scheduled here)."""
-        if self.steal_s is not None and self.steal_s >= STEAL_FRACTION * self.duration_s:
+        """``vm`` (the host's steal time accounts for it), ``guest`` (frozen or not scheduled
+        here) or ``vcpu`` (one CPU taken by the host; this process ran on, what ran there did not)."""
+        if self.cpu is not None:
+            return "vcpu"
+        stolen = max(self.steal_s or 0.0, self.cpu_steal_s or 0.0)
+        if (self.steal_s is not None or self.cpu_steal_s is not None) and stolen >= STEAL_FRACTION * self.duration_s:
             return "vm"
         return "guest"
 
     def as_event(self) -> dict:
         """The recording's ``events`` entry (trials/channels.py)."""
-        return {"event": "host_stall", "start_s": round(self.start_s, 6), "duration_s": round(self.duration_s, 6),
-                "kind": self.kind, "steal_s": None if self.steal_s is None else round(self.steal_s, 6)}
+        event = {"event": "host_stall", "start_s": round(self.start_s, 6), "duration_s": round(self.duration_s, 6),
+                 "kind": self.kind, "steal_s": None if self.steal_s is None else round(self.steal_s, 6)}
+        if self.cpu is not None:
+            event["cpu"] = self.cpu
+        return event
 
     def describe(self) -> str:
+        if self.cpu is not None:
+            return (f"CPU {self.cpu} taken by the host for {self.duration_s * 1e3:.0f} ms (vcpu: the daemon ran on; "
+                    f"what ran on that CPU, such as the operator's sender, did not)")
         steal = "" if self.steal_s is None else f", host steal +{self.steal_s * 1e3:.0f} ms"
-        return f"not scheduled for {self.duration_s * 1e3:.0f} ms ({self.kind}{steal})"
+        one = "" if self.cpu_steal_s is None else f", most on one CPU +{self.cpu_steal_s * 1e3:.0f} ms"
+        return f"not scheduled for {self.duration_s * 1e3:.0f} ms ({self.kind}{steal}{one})"
 
 
 def read_steal_s() -> float | None:
@@ -80,10 +103,24 @@ def read_steal_s() -> float | None:
     return int(fields[8]) / os.sysconf("SC_CLK_TCK") / (os.cpu_count() or 1)
 
 
+def read_cpu_steal_s() -> tuple[float, ...] | None:
+    """Each CPU's steal time so far (``cpuN`` lines of /proc/stat), s; None off Linux."""
+    try:
+        with open("/proc/stat", "rb") as f:
+            lines = f.read().split(b"\n")
+    except OSError:
+        return None
+    tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
+    steal = tuple(int(fields[8]) * tick_s for fields in (line.split() for line in lines[1:])
+                  if len(fields) > 8 and fields[0].startswith(b"cpu"))
+    return steal or None
+
+
 class StallMonitor:
     def __init__(self, *, period_s: float = 0.002, min_stall_s: float = 0.04, keep: int = 256,
                  clock: Callable[[], float] = time.monotonic, cpu_clock: Callable[[], float] = time.process_time,
                  steal: Callable[[], float | None] = read_steal_s,
+                 cpu_steal: Callable[[], tuple[float, ...] | None] = read_cpu_steal_s,
                  on_stall: Callable[[Stall], None] | None = None) -> None:
         if not 0 < period_s < min_stall_s:
             raise ValueError(f"need 0 < period_s ({period_s}) < min_stall_s ({min_stall_s})")
@@ -97,6 +134,9 @@ class StallMonitor:
         self._last_s = clock()
         self._last_cpu_s = cpu_clock()
         self._steal_at: tuple[float, float | None] = (self._last_s, steal())
+        self._cpu_steal = cpu_steal
+        self._cpu_steals: collections.deque[tuple[float, tuple[float, ...]]] = collections.deque(maxlen=CPU_STEAL_KEEP)
+        self._sample_cpu_steal(self._last_s)
         self.recent: collections.deque[Stall] = collections.deque(maxlen=keep)
         self.count = 0
         self.total_s = 0.0
@@ -119,14 +159,54 @@ class StallMonitor:
                 steal_before_t, steal_before = self._steal_at
                 steal_now = self._steal()
                 steal = None if steal_now is None or steal_before is None else steal_now - steal_before
-                stall = Stall(self._last_s, now, used, steal)
+                cpu_steal = self._cpu_steal_rise(self._last_s)
+                stall = Stall(self._last_s, now, used, steal, None if cpu_steal is None else cpu_steal[1])
                 self._note(stall)
                 self._steal_at = (now, steal_now)
             elif now - self._steal_at[0] >= STEAL_READ_EVERY_S:
                 self._steal_at = (now, self._steal())
+            if not self._cpu_steals or now - self._cpu_steals[-1][0] >= CPU_STEAL_READ_EVERY_S:
+                self._sample_cpu_steal(now)
             if now > self._last_s:
                 self._last_s, self._last_cpu_s = now, cpu
         if stall is not None and self.on_stall is not None:
+            self.on_stall(stall)
+        return stall
+
+    def _sample_cpu_steal(self, now_s: float) -> None:
+        steal = self._cpu_steal()
+        if steal is not None:
+            self._cpu_steals.append((now_s, steal))
+
+    def _cpu_steal_rise(self, since_s: float) -> tuple[int, float] | None:
+        """(CPU, seconds): the CPU whose steal rose most from the newest sample at or before
+        *since_s* to now, and by how much; None without a sample that old (or off Linux).
+        Called with the lock held."""
+        base = None
+        for t_s, steal in reversed(self._cpu_steals):
+            if t_s <= since_s:
+                base = steal
+                break
+        now = self._cpu_steal()
+        if base is None or now is None or len(now) != len(base):
+            return None
+        rise = [b - a for a, b in zip(base, now)]
+        cpu = max(range(len(rise)), key=rise.__getitem__)
+        return cpu, rise[cpu]
+
+    def vcpu_stall_between(self, t0_s: float, t1_s: float, min_steal_s: float) -> Stall | None:
+        """A stall of one CPU that this process ran through: some CPU's steal rose by at least
+        *min_steal_s* since *t0_s* (the last packet of an input that then went silent, say).
+        Counted (kind ``vcpu``) and reported like any stall when found; ask again a moment later
+        when not (a CPU's steal is accounted once it runs again)."""
+        with self._lock:
+            rise = self._cpu_steal_rise(t0_s)
+            if rise is None or rise[1] < min_steal_s:
+                return None
+            cpu, stolen_s = rise
+            stall = Stall(t0_s, min(t1_s, t0_s + stolen_s), 0.0, None, stolen_s, cpu)
+            self._note(stall)
+        if self.on_stall is not None:
             self.on_stall(stall)
         return stall
 
@@ -136,20 +216,19 @@ class StallMonitor:
         self.total_s += stall.duration_s
         self.longest_s = max(self.longest_s, stall.duration_s)
         self.by_kind[stall.kind] += 1
+        what = stall.describe() if stall.cpu is not None else f"the daemon was {stall.describe()}"
         if self.count == 1:
-            log.warning("host stall: the daemon was %s; %s", stall.describe(), ADVICE)
+            log.warning("host stall: %s; %s", what, ADVICE)
         else:
-            log.info("host stall %d: %s", self.count, stall.describe())
+            log.info("host stall %d: %s", self.count, what)
 
     def stall_between(self, t0_s: float, t1_s: float) -> Stall | None:
         """The newest stall overlapping (t0_s, t1_s], after checking for one that just ended."""
         self.check()
         with self._lock:
-            for stall in reversed(self.recent):
+            for stall in reversed(self.recent):  # not in end order: a vcpu stall is found after it ended
                 if stall.end_s > t0_s and stall.start_s <= t1_s:
                     return stall
-                if stall.end_s <= t0_s:
-                    break
         return None
 
     # --- the thread ------------------------------------------------------------------------

@@ -26,7 +26,10 @@ Safety rules (docs/safety.md):
 - `stop()` (the twin's stop button) halts the arm now, whatever the engage state;
 - a disengage that a host stall caused (the daemon was not scheduled: stale input, or the
   servo program halted by its watchdog) is named ``host_stall``; it stops the arm like any
-  other, and engaging again needs a release and a press.
+  other, and engaging again needs a release and a press. Input that went stale while the
+  daemon ran is the operator's (``haptic_stale``) unless the host took the CPU the sender ran
+  on (``vcpu_stall_between``): the arm stops at once, and the disengage is named when the
+  host's steal accounting can say, at most VCPU_STEAL_WAIT_S later (or at the next engage).
 """
 
 from __future__ import annotations
@@ -52,6 +55,10 @@ _MOTION_SAFETY_MODES = (SafetyMode.NORMAL, SafetyMode.REDUCED)  # the arm may mo
 # STALL_AFTERMATH_S of the stall's end. A fault later than that is the robot's.
 _STALL_FAULTS = ("program_not_ready",)
 STALL_AFTERMATH_S = 0.25
+# A CPU's steal time is accounted when the host gives the CPU back: a stale verdict waits this
+# long for it before it says haptic_stale (the arm is stopped meanwhile all the same).
+VCPU_STEAL_WAIT_S = 0.3
+VCPU_STEAL_FRACTION = 0.5  # of stale_s: the steal one CPU must show to explain the silence
 _ERROR_COUNTERS = {"velocity": "ik_velocity", "unreachable": "ik_unreachable", "joint_limit": "ik_joint_limit",
                    "singular": "singular_zone"}
 
@@ -97,7 +104,8 @@ class ControlLoop:
                  on_outcome: Callable[[ControlOutcome], None] | None = None,
                  clock: Callable[[], float] | None = None,
                  stall_between: Callable[[float, float], Stall | None] | None = None,
-                 stall_fault_min_s: float = 0.05) -> None:
+                 stall_fault_min_s: float = 0.05,
+                 vcpu_stall_between: Callable[[float, float, float], Stall | None] | None = None) -> None:
         self.tracker = tracker
         self.mapper = mapper
         self.stepper = stepper
@@ -118,6 +126,9 @@ class ControlLoop:
         # disengage it caused is named host_stall, not blamed on the operator or the robot.
         self._stall_between = stall_between
         self._stall_fault_min_s = stall_fault_min_s  # a stall this long can trip the program's watchdog
+        # (t0, t1, min steal) → a stall of one CPU since t0 that this process ran through, if any
+        self._vcpu_stall_between = vcpu_stall_between
+        self._stale_pending: tuple[float, float] | None = None  # (silent since, disengaged at): not yet named
         self.engaged = False
         self.hold_reason: str | None = "not_engaged"
         self.last_disengage: str | None = None  # why the newest disengage happened
@@ -167,13 +178,21 @@ class ControlLoop:
     # --- the step ------------------------------------------------------------------------
     def step(self, now_s: float | None = None) -> None:
         now_s = time.monotonic() if now_s is None else now_s
+        if self._stale_pending is not None:
+            self._name_stale(now_s)
         sample = self.tracker.fresh(now_s)
         robot_state = self.robot.state
         if sample is None:
             if self.engaged:
                 latest = self.tracker.latest
-                self._disengage(self._unless_stall("haptic_stale", now_s - self.tracker.stale_s if latest is None
-                                                   else latest.received_s, now_s), now_s)
+                silent_since_s = now_s - self.tracker.stale_s if latest is None else latest.received_s
+                reason = self._unless_stall("haptic_stale", silent_since_s, now_s)
+                if reason == "haptic_stale" and self._vcpu_stall_between is not None:
+                    self._disengage(reason, now_s, announce=False)  # stopped now; named when the steal says
+                    self._stale_pending = (silent_since_s, now_s)
+                    self._name_stale(now_s)
+                else:
+                    self._disengage(reason, now_s)
             return
         fault = self._robot_fault(robot_state)
         packet = sample.packet
@@ -223,6 +242,8 @@ class ControlLoop:
 
     def _engage(self, sample: HapticSample, robot_state, now_s: float) -> None:
         """Take the arm where it is: nothing is sent now; the first target leaves next cycle."""
+        if self._stale_pending is not None:  # the disengage before it is named first, in order
+            self._name_stale(now_s, final=True)
         q = tuple(robot_state.q_rad)
         self._q_cmd = q
         self._r_cmd = self._tool_rotation_at(q)
@@ -253,19 +274,42 @@ class ControlLoop:
         log.info("%s after a host stall (%s)", reason, stall.describe())
         return "host_stall"
 
-    def _disengage(self, reason: str, now_s: float) -> None:
+    def _name_stale(self, now_s: float, final: bool = False) -> None:
+        """Name the pending stale disengage: ``host_stall`` once a CPU's steal explains the
+        silence; ``haptic_stale`` when VCPU_STEAL_WAIT_S passed (or ``final``) without."""
+        assert self._stale_pending is not None and self._vcpu_stall_between is not None
+        silent_since_s, disengaged_s = self._stale_pending
+        stall = self._vcpu_stall_between(silent_since_s, now_s, VCPU_STEAL_FRACTION * self.tracker.stale_s)
+        if stall is None and not final and now_s - disengaged_s < VCPU_STEAL_WAIT_S:
+            return
+        self._stale_pending = None
+        reason = "haptic_stale"
+        if stall is not None:
+            self.counters["host_stall"] += 1
+            log.info("haptic_stale after a host stall (%s)", stall.describe())
+            reason = "host_stall"
+            if self.hold_reason == "haptic_stale":
+                self.hold_reason = reason
+        self._announce(reason, disengaged_s)
+
+    def _disengage(self, reason: str, now_s: float, announce: bool = True) -> None:
         self.hold_reason = reason
         self._armed = reason == "released"
         if not self.engaged:
             return
         self.engaged = False
-        self.last_disengage = reason
         self.mapper.disengage()
         self._source = None
         self.robot.hold()
         self._publish(ControlOutcome(now_s, False, False, None, False, False, None, self._p_cmd, 0.0, self._q_cmd))
+        if announce:
+            self._announce(reason, now_s)
+
+    def _announce(self, reason: str, disengaged_s: float) -> None:
+        """The disengage in the log, ``last_disengage`` and the events, at its own time."""
+        self.last_disengage = reason
         log.info("disengaged: %s", reason)
-        self._emit(now_s, "disengage", reason)
+        self._emit(disengaged_s, "disengage", reason)
 
     def _command(self, sample: HapticSample, robot_state, now_s: float) -> None:
         """One bounded step toward the operator's target (at most one per controller cycle)."""

@@ -14,19 +14,29 @@ from grasplook.daemon.stalls import Stall, StallMonitor
 
 
 class Clocks:
+    """Wall, process CPU and steal clocks; ``cpus``: each CPU's steal (the machine's is their mean)."""
+
     def __init__(self):
         self.t = 100.0
         self.cpu = 5.0
-        self.steal = 1.0
+        self.cpus = [1.0, 1.0]
 
-    def advance(self, wall_s, cpu_s=0.0, steal_s=0.0):
+    @property
+    def steal(self):
+        return sum(self.cpus) / len(self.cpus)
+
+    def advance(self, wall_s, cpu_s=0.0, steal_s=0.0, cpu_steal=None):
+        """``steal_s`` on every CPU, or ``cpu_steal`` = (CPU, s) on one."""
         self.t += wall_s
         self.cpu += cpu_s
-        self.steal += steal_s
+        self.cpus = [c + steal_s for c in self.cpus]
+        if cpu_steal is not None:
+            self.cpus[cpu_steal[0]] += cpu_steal[1]
 
 
 def monitor(clocks, **kw):
-    return StallMonitor(clock=lambda: clocks.t, cpu_clock=lambda: clocks.cpu, steal=lambda: clocks.steal, **kw)
+    return StallMonitor(clock=lambda: clocks.t, cpu_clock=lambda: clocks.cpu, steal=lambda: clocks.steal,
+                        cpu_steal=lambda: tuple(clocks.cpus), **kw)
 
 
 def test_a_gap_without_cpu_is_a_stall_and_one_with_cpu_is_not():
@@ -50,6 +60,48 @@ def test_steal_time_over_the_gap_marks_a_vm_stall():
     assert stall.kind == "vm" and stall.steal_s == pytest.approx(0.095)
     assert "host steal +95 ms" in stall.describe()
     assert m.status()["by_kind"] == {"vm": 1}
+
+
+def test_a_gap_with_one_cpu_stolen_is_a_vm_stall_too():
+    c = Clocks()
+    m = monitor(c)
+    c.advance(0.100, cpu_steal=(1, 0.100))  # the mean over two CPUs is half the gap: one CPU's is all of it
+    stall = m.check()
+    assert stall.kind == "vm" and stall.steal_s == pytest.approx(0.05) and stall.cpu_steal_s == pytest.approx(0.1)
+
+
+def test_one_cpu_taken_while_the_process_ran_is_a_vcpu_stall():
+    c = Clocks()
+    seen = []
+    m = monitor(c, on_stall=seen.append)
+    for _ in range(30):  # running: wake-ups, per-CPU steal sampled every 50 ms
+        c.advance(0.002, cpu_s=0.001)
+        m.check()
+    t0 = c.t  # the sender's last packet; then its CPU is taken for 110 ms, this process runs on
+    for _ in range(60):
+        c.advance(0.002, cpu_s=0.001)
+        m.check()
+    assert m.vcpu_stall_between(t0, c.t, 0.05) is None and m.count == 0  # not accounted yet
+    c.advance(0.002, cpu_s=0.001, cpu_steal=(0, 0.110))  # the CPU runs again: its steal shows
+    m.check()
+    stall = m.vcpu_stall_between(t0, c.t, 0.05)
+    assert stall is not None and stall.kind == "vcpu" and stall.cpu == 0
+    assert stall.duration_s == pytest.approx(0.110) and "CPU 0 taken by the host for 110 ms" in stall.describe()
+    assert m.count == 1 and m.status()["by_kind"] == {"vcpu": 1} and seen == [stall]
+    assert stall.as_event()["kind"] == "vcpu" and stall.as_event()["cpu"] == 0
+
+
+def test_steal_before_the_silence_or_too_little_of_it_is_no_vcpu_stall():
+    c = Clocks()
+    m = monitor(c)
+    c.advance(0.06, cpu_s=0.05, cpu_steal=(1, 0.2))  # stolen long before the window
+    m.check()
+    c.advance(0.06, cpu_s=0.05)
+    m.check()
+    t0 = c.t
+    c.advance(0.15, cpu_s=0.1, cpu_steal=(1, 0.03))  # 30 ms: too little to explain 100 ms of silence
+    m.check()
+    assert m.vcpu_stall_between(t0, c.t, 0.05) is None and m.count == 0
 
 
 def test_a_gap_shorter_than_the_threshold_is_not_a_stall():

@@ -8,7 +8,7 @@ import pytest
 from grasplook.haptic.packet import BUTTON_ENGAGE, BUTTON_SCALE_UP, BUTTON_TRIAL, HapticPacket
 from grasplook.haptic.tracker import HapticTracker
 from grasplook.kinematics import IKSolver, get_model, tcp2base
-from grasplook.teleop.control import ControlLoop
+from grasplook.teleop.control import VCPU_STEAL_WAIT_S, ControlLoop
 from grasplook.teleop.mapping import WorkspaceMapper
 from grasplook.teleop.motion import MotionStepper
 from grasplook.teleop.workspace import Workspace
@@ -53,7 +53,7 @@ class FakeGripper:
 
 
 def make_loop(locks=(), scale=3, policy="refuse", tool_speed=10.0, fixed_rotation=None, mode="clutch",
-              speed_fraction=1.0, workspace=None, stall_between=None, **mapper_kw):
+              speed_fraction=1.0, workspace=None, stall_between=None, vcpu_stall_between=None, **mapper_kw):
     robot = FakeRobot()
     tracker = HapticTracker(stale_s=0.1)
     ws = workspace or Workspace((0.0, 0.0, MODEL.d1), 0.45, 0.02, 0.12)
@@ -68,7 +68,8 @@ def make_loop(locks=(), scale=3, policy="refuse", tool_speed=10.0, fixed_rotatio
         tracker=tracker, mapper=mapper, stepper=stepper, robot=robot, gripper=gripper,
         tool_rotation_at=lambda q: tuple(map(tuple, tcp2base(MODEL, q, TCP2FLANGE)[:3, :3])),
         tool_position_at=lambda q: tuple(tcp2base(MODEL, q, TCP2FLANGE)[:3, 3]),
-        fixed_tool_rotation=fixed_rotation, on_event=events.append, stall_between=stall_between)
+        fixed_tool_rotation=fixed_rotation, on_event=events.append, stall_between=stall_between,
+        vcpu_stall_between=vcpu_stall_between)
     return loop, robot, tracker, events, gripper
 
 
@@ -172,6 +173,72 @@ def test_stale_input_without_a_stall_is_still_the_operators():
     op.engage()
     loop.step(op.t + 0.2)
     assert loop.hold_reason == "haptic_stale" and loop.counters["host_stall"] == 0
+
+
+class CpuSteal:
+    """Stand-in for daemon/stalls.py's vcpu_stall_between: one CPU taken from ``start_s`` for
+    ``stolen_s``, its steal visible (accounted) only from ``visible_s`` on."""
+
+    def __init__(self, start_s=None, stolen_s=0.0, visible_s=0.0):
+        self.start_s, self.stolen_s, self.visible_s = start_s, stolen_s, visible_s
+        self.asked = []
+
+    def __call__(self, t0_s, t1_s, min_steal_s):
+        self.asked.append((t0_s, t1_s, min_steal_s))
+        if self.start_s is None or t1_s < self.visible_s or self.start_s < t0_s - 0.05 or self.stolen_s < min_steal_s:
+            return None
+        return Window(self.start_s, self.start_s + self.stolen_s)
+
+
+def test_input_stale_while_the_host_took_the_senders_cpu_is_named_host_stall_once_its_steal_shows():
+    loop, robot, tracker, events, _ = make_loop(stall_between=Stalls(), vcpu_stall_between=(steal := CpuSteal()))
+    op = Operator(loop, tracker)
+    op.engage()
+    # the sender's CPU taken for 110 ms from just after its last packet; the guest accounts the
+    # steal when the CPU runs again, 0.12 s after: the daemon ran all along (no stall of its own)
+    steal.start_s, steal.stolen_s, steal.visible_s = op.t + 0.001, 0.11, op.t + 0.12
+    t_stale = op.t + 0.101
+    loop.step(t_stale)
+    assert not loop.engaged and robot.holds == 1  # stopped at once, as for any stale input
+    assert loop.hold_reason == "haptic_stale" and [e for e in events if e.kind == "disengage"] == []
+    assert steal.asked[-1][2] == pytest.approx(0.05)  # half of stale_s on one CPU
+    loop.step(op.t + 0.12)
+    assert loop.hold_reason == "host_stall" and loop.last_disengage == "host_stall"
+    assert [(e.t_s, e.detail) for e in events if e.kind == "disengage"] == [(t_stale, "host_stall")]
+    assert loop.counters["host_stall"] == 1
+    op.t += 0.12
+    op.send()  # the button held when the sender resumes: nothing resumes by itself
+    assert not loop.engaged
+    op.engage()
+    assert loop.engaged
+
+
+def test_input_stale_with_no_cpu_taken_is_the_operators_after_the_wait():
+    loop, robot, tracker, events, _ = make_loop(stall_between=Stalls(), vcpu_stall_between=(steal := CpuSteal()))
+    op = Operator(loop, tracker)
+    op.engage()
+    t_stale = op.t + 0.101
+    loop.step(t_stale)
+    assert not loop.engaged and robot.holds == 1
+    loop.step(t_stale + VCPU_STEAL_WAIT_S / 2)
+    assert [e for e in events if e.kind == "disengage"] == []
+    loop.step(t_stale + VCPU_STEAL_WAIT_S + 1e-6)
+    assert [(e.t_s, e.detail) for e in events if e.kind == "disengage"] == [(t_stale, "haptic_stale")]
+    assert loop.hold_reason == "haptic_stale" and loop.counters["host_stall"] == 0
+    n = len(steal.asked)
+    loop.step(t_stale + 1.0)
+    assert len(steal.asked) == n  # named: not asked again
+
+
+def test_an_engage_while_a_stale_disengage_is_unnamed_names_it_first():
+    loop, robot, tracker, events, _ = make_loop(vcpu_stall_between=CpuSteal())
+    op = Operator(loop, tracker)
+    op.engage()
+    op.t += 0.101
+    loop.step(op.t)  # stale; not named yet
+    op.engage()  # release and press within VCPU_STEAL_WAIT_S
+    assert [e.kind for e in events] == ["engage", "disengage", "engage"]
+    assert events[1].detail == "haptic_stale" and events[1].t_s <= events[2].t_s
 
 
 def test_the_servo_program_halted_just_after_a_host_stall_is_named_host_stall():
