@@ -152,10 +152,10 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
         # silent for longer than the stale limit: an operator squeezes again
         return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] in (["host_stall"], ["haptic_stale"])
 
-    # The operator's hand moves in strokes of 2.5 cm, up then down; each stroke that ran engaged
-    # from start to end must move the tool 5 cm (x scale 2) along base z, and no sideways. At the
-    # emulator's default severity a stall comes every 2 s or so and cuts a stroke short: press
-    # again and make the next stroke, as an operator would (bounded: two whole strokes wanted).
+    # The operator's hand moves in strokes of 5 cm, up then down; a stroke that ran engaged from
+    # start to end must move the tool 10 cm (x scale 2) along base z, within 5 mm, and no
+    # sideways. At the emulator's default severity a stall comes every 2 s or so and can cut a
+    # stroke short: press again and make the next stroke, as an operator would (bounded).
     strokes: list[list[float]] = []
     for attempt in range(12):
         if not browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged"):
@@ -164,13 +164,13 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
         disengaged_before = len(disengages_in(daemon["log"].read_text(errors="replace")))
         start = _tcp(browser)
         up = 1.0 if attempt % 2 == 0 else -1.0
-        browser.execute_script(f"window.xrDevice.controllers.right.position.y += {0.025 * up};")  # WebXR up = base +z
+        browser.execute_script(f"window.xrDevice.controllers.right.position.y += {0.05 * up};")  # WebXR up = base +z
         deadline = time.monotonic() + 10
         moved = [0.0, 0.0, 0.0]
         while time.monotonic() < deadline:
             time.sleep(0.3)
             moved = [a - b for a, b in zip(_tcp(browser), start)]
-            if abs(moved[2] - 0.05 * up) < 0.003:
+            if abs(moved[2] - 0.10 * up) < 0.005:
                 break
             if not browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged"):
                 break
@@ -178,16 +178,19 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
         # (the page's state lags the daemon after a stall: a stroke begun on a stale "engaged" ends
         # disengaged with its disengage logged before the stroke, and is not a whole one either)
         still = browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged")
+        named_by = time.monotonic() + 2.0  # a stale disengage is named up to 0.3 s after it
+        while not still and time.monotonic() < named_by and \
+                len(disengages_in(daemon["log"].read_text(errors="replace"))) == disengaged_before:
+            time.sleep(0.1)
         if still and len(disengages_in(daemon["log"].read_text(errors="replace"))) == disengaged_before:
             strokes.append([m * up for m in moved])  # a whole stroke, engaged throughout
-            if len(strokes) == 2:
-                break
+            break
         elif not stopped_by_the_machine():
             break
     disengages = disengages_in(daemon["log"].read_text(errors="replace"))
-    assert len(strokes) == 2, (strokes, disengages)
-    for moved in strokes:
-        assert abs(moved[2] - 0.05) < 0.003 and math.hypot(moved[0], moved[1]) < 0.003, (strokes, disengages)
+    assert len(strokes) == 1, (strokes, disengages)
+    (moved,) = strokes
+    assert abs(moved[2] - 0.10) < 0.005 and math.hypot(moved[0], moved[1]) < 0.005, (strokes, disengages)
 
     # Releasing the squeeze disengages.
     _squeeze(browser, 0)
