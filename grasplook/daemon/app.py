@@ -147,11 +147,10 @@ class Application:
         fixed = None if s.mapping.tool_rotvec is None else rotvec_to_rows(*s.mapping.tool_rotvec)
         self.control = ControlLoop(
             tracker=self.tracker, mapper=self.mapper, stepper=self.stepper, robot=self.robot, gripper=self.gripper,
-            gripper_threshold=s.gripper.change_threshold, fixed_tool_rotation=fixed,
+            gripper_threshold=s.gripper.change_threshold, fixed_tool_rotation=fixed, clock=time.monotonic,
             tool_rotation_at=self.tcp.rotation_rows, tool_position_at=self.tcp.position_m,
-            on_event=self._on_event, on_target=self.tap.target, clock=time.monotonic,
-            stall_between=self.stalls.stall_between, stall_fault_min_s=s.robot.watchdog_s / 2,
-            vcpu_stall_between=self.stalls.vcpu_stall_between)
+            on_event=self._on_event, on_target=self.tap.target, stall_between=self.stalls.stall_between,
+            stall_fault_min_s=s.robot.watchdog_s / 2, vcpu_stall_between=self.stalls.vcpu_stall_between)
         self.force = ForceLink(ForceRenderer(s.force_feedback, self.workspace), control=self.control,
                                mapper=self.mapper, haptic2base_rotation=s.mapping.haptic2base_rotation,
                                tool_position_at=self.tcp.position_m, robot=self.robot, gripper=self.gripper)
