@@ -96,6 +96,14 @@ class Operator:
         self.send(position)
         assert self.loop.engaged
 
+    def resumes_held_then_engages(self, after_s):
+        """The sender resumes ``after_s`` later with the button held: nothing resumes by itself;
+        a release and a press engage."""
+        self.t += after_s
+        self.send()
+        assert not self.loop.engaged
+        self.engage()
+
 
 def tcp_of(q):
     return tcp2base(MODEL, q, TCP2FLANGE)[:3, 3]
@@ -158,11 +166,7 @@ def test_input_stale_because_of_a_host_stall_is_named_host_stall_and_still_needs
     assert stalls.asked[-1] == (pytest.approx(op.t), pytest.approx(op.t + 0.15))
     assert [e.detail for e in events if e.kind == "disengage"] == ["host_stall"]
     assert loop.counters["host_stall"] == 1
-    op.t += 0.15
-    op.send()  # the sender resumes with the button held: nothing resumes by itself
-    assert not loop.engaged
-    op.engage()
-    assert loop.engaged
+    op.resumes_held_then_engages(after_s=0.15)
 
 
 def test_stale_input_without_a_stall_is_still_the_operators():
@@ -206,11 +210,7 @@ def test_input_stale_while_the_host_took_the_senders_cpu_is_named_host_stall_onc
     assert loop.hold_reason == "host_stall" and loop.last_disengage == "host_stall"
     assert [(e.t_s, e.detail) for e in events if e.kind == "disengage"] == [(t_stale, "host_stall")]
     assert loop.counters["host_stall"] == 1
-    op.t += 0.12
-    op.send()  # the button held when the sender resumes: nothing resumes by itself
-    assert not loop.engaged
-    op.engage()
-    assert loop.engaged
+    op.resumes_held_then_engages(after_s=0.12)
 
 
 def test_input_stale_with_no_cpu_taken_is_the_operators_after_the_wait():
