@@ -59,6 +59,7 @@ STALL_AFTERMATH_S = 0.25
 # long for it before it says haptic_stale (the arm is stopped meanwhile all the same).
 VCPU_STEAL_WAIT_S = 0.3
 VCPU_STEAL_FRACTION = 0.5  # of stale_s: the steal one CPU must show to explain the silence
+VCPU_STEAL_ASK_EVERY_S = 0.02  # each ask reads /proc/stat (tens of µs): not every controller cycle
 _ERROR_COUNTERS = {"velocity": "ik_velocity", "unreachable": "ik_unreachable", "joint_limit": "ik_joint_limit",
                    "singular": "singular_zone"}
 
@@ -129,6 +130,7 @@ class ControlLoop:
         # (t0, t1, min steal) → a stall of one CPU since t0 that this process ran through, if any
         self._vcpu_stall_between = vcpu_stall_between
         self._stale_pending: tuple[float, float] | None = None  # (silent since, disengaged at): not yet named
+        self._stale_asked_s = -math.inf
         self.engaged = False
         self.hold_reason: str | None = "not_engaged"
         self.last_disengage: str | None = None  # why the newest disengage happened
@@ -279,8 +281,12 @@ class ControlLoop:
         silence; ``haptic_stale`` when VCPU_STEAL_WAIT_S passed (or ``final``) without."""
         assert self._stale_pending is not None and self._vcpu_stall_between is not None
         silent_since_s, disengaged_s = self._stale_pending
+        waited = now_s - disengaged_s >= VCPU_STEAL_WAIT_S
+        if not (final or waited) and now_s - self._stale_asked_s < VCPU_STEAL_ASK_EVERY_S:
+            return
+        self._stale_asked_s = now_s
         stall = self._vcpu_stall_between(silent_since_s, now_s, VCPU_STEAL_FRACTION * self.tracker.stale_s)
-        if stall is None and not final and now_s - disengaged_s < VCPU_STEAL_WAIT_S:
+        if stall is None and not (final or waited):
             return
         self._stale_pending = None
         reason = "haptic_stale"

@@ -206,11 +206,11 @@ def test_input_stale_while_the_host_took_the_senders_cpu_is_named_host_stall_onc
     assert not loop.engaged and robot.holds == 1  # stopped at once, as for any stale input
     assert loop.hold_reason == "haptic_stale" and [e for e in events if e.kind == "disengage"] == []
     assert steal.asked[-1][2] == pytest.approx(0.05)  # half of stale_s on one CPU
-    loop.step(op.t + 0.12)
+    loop.step(op.t + 0.13)  # (asked again at most every VCPU_STEAL_ASK_EVERY_S)
     assert loop.hold_reason == "host_stall" and loop.last_disengage == "host_stall"
     assert [(e.t_s, e.detail) for e in events if e.kind == "disengage"] == [(t_stale, "host_stall")]
     assert loop.counters["host_stall"] == 1
-    op.resumes_held_then_engages(after_s=0.12)
+    op.resumes_held_then_engages(after_s=0.13)
 
 
 def test_input_stale_with_no_cpu_taken_is_the_operators_after_the_wait():
