@@ -24,12 +24,10 @@ Safety rules (docs/safety.md):
   `outcome` says whether it follows and why not;
 - the gripper follows the operator while engaged, whether or not the arm can;
 - `stop()` (the twin's stop button) halts the arm now, whatever the engage state;
-- a disengage that a host stall caused (the daemon was not scheduled: stale input, or the
-  servo program halted by its watchdog) is named ``host_stall``; it stops the arm like any
-  other, and engaging again needs a release and a press. Input that went stale while the
-  daemon ran is the operator's (``haptic_stale``) unless the host took the CPU the sender ran
-  on (``vcpu_stall_between``): the arm stops at once, and the disengage is named when the
-  host's steal accounting can say, at most VCPU_STEAL_WAIT_S later (or at the next engage).
+- a disengage that a host stall caused (the daemon was not scheduled, or the host took the
+  CPU the operator's sender ran on: stale input, or the servo program halted by its watchdog)
+  is named ``host_stall`` (stall_names.py); it stops the arm like any other, and engaging
+  again needs a release and a press.
 """
 
 from __future__ import annotations
@@ -47,31 +45,13 @@ from grasplook.io.ur.rtde_fields import SafetyMode
 from grasplook.teleop.mapping import SCALE_MAX, SCALE_MIN, WorkspaceMapper
 from grasplook.teleop.motion import MotionStepper
 from grasplook.teleop.outcome import FOLLOW_TOL_M, IDLE, ControlOutcome
+from grasplook.teleop.stall_names import STALL_FAULTS, Stall, StallNames
 
 _MOTION_SAFETY_MODES = (SafetyMode.NORMAL, SafetyMode.REDUCED)  # the arm may move in these
-# Faults a host stall causes on its own: the servo program's watchdog halts it when the
-# daemon's heartbeats stop for its watchdog time (a stall at least `stall_fault_min_s` long),
-# and the daemon sees the halt in the first state packages after it runs again: within
-# STALL_AFTERMATH_S of the stall's end. A fault later than that is the robot's.
-_STALL_FAULTS = ("program_not_ready",)
-STALL_AFTERMATH_S = 0.25
-# A CPU's steal time is accounted when the host gives the CPU back: a stale verdict waits this
-# long for it before it says haptic_stale (the arm is stopped meanwhile all the same).
-VCPU_STEAL_WAIT_S = 0.3
-VCPU_STEAL_FRACTION = 0.5  # of stale_s: the steal one CPU must show to explain the silence
-VCPU_STEAL_ASK_EVERY_S = 0.02  # each ask reads /proc/stat (tens of µs): not every controller cycle
 _ERROR_COUNTERS = {"velocity": "ik_velocity", "unreachable": "ik_unreachable", "joint_limit": "ik_joint_limit",
                    "singular": "singular_zone"}
 
 log = logging.getLogger("grasplook.control")
-
-
-class Stall(Protocol):
-    """What ``stall_between`` returns (grasplook.daemon.stalls.Stall)."""
-
-    @property
-    def duration_s(self) -> float: ...
-    def describe(self) -> str: ...
 
 
 class Robot(Protocol):
@@ -123,14 +103,6 @@ class ControlLoop:
         # left, so the time a step may use is never more than the time that really passed
         # between two targets. None: the step's now_s (tests with a simulated clock).
         self._clock = clock
-        # (t0, t1) → the host stall that overlapped that time, if any (daemon/stalls.py): a
-        # disengage it caused is named host_stall, not blamed on the operator or the robot.
-        self._stall_between = stall_between
-        self._stall_fault_min_s = stall_fault_min_s  # a stall this long can trip the program's watchdog
-        # (t0, t1, min steal) → a stall of one CPU since t0 that this process ran through, if any
-        self._vcpu_stall_between = vcpu_stall_between
-        self._stale_pending: tuple[float, float] | None = None  # (silent since, disengaged at): not yet named
-        self._stale_asked_s = -math.inf
         self.engaged = False
         self.hold_reason: str | None = "not_engaged"
         self.last_disengage: str | None = None  # why the newest disengage happened
@@ -149,6 +121,8 @@ class ControlLoop:
         self.software_enabled = True
         self.counters = {"ik_unreachable": 0, "ik_joint_limit": 0, "ik_velocity": 0, "clamped": 0,
                          "rate_limited": 0, "singular_zone": 0, "commands": 0, "held": 0, "host_stall": 0}
+        self._stalls = StallNames(self.counters, stall_between=stall_between, vcpu_stall_between=vcpu_stall_between,
+                                  fault_min_s=stall_fault_min_s)
 
     @property
     def target_m(self) -> tuple | None:
@@ -180,7 +154,7 @@ class ControlLoop:
     # --- the step ------------------------------------------------------------------------
     def step(self, now_s: float | None = None) -> None:
         now_s = time.monotonic() if now_s is None else now_s
-        if self._stale_pending is not None:
+        if self._stalls.pending:
             self._name_stale(now_s)
         sample = self.tracker.fresh(now_s)
         robot_state = self.robot.state
@@ -188,13 +162,9 @@ class ControlLoop:
             if self.engaged:
                 latest = self.tracker.latest
                 silent_since_s = now_s - self.tracker.stale_s if latest is None else latest.received_s
-                reason = self._unless_stall("haptic_stale", silent_since_s, now_s)
-                if reason == "haptic_stale" and self._vcpu_stall_between is not None:
-                    self._disengage(reason, now_s, announce=False)  # stopped now; named when the steal says
-                    self._stale_pending = (silent_since_s, now_s)
-                    self._name_stale(now_s)
-                else:
-                    self._disengage(reason, now_s)
+                reason = self._stalls.stale(silent_since_s, now_s, self.tracker.stale_s)
+                # stopped now in any case; a pending verdict is named when a CPU's steal can say
+                self._disengage(reason or "haptic_stale", now_s, announce=reason is not None)
             return
         fault = self._robot_fault(robot_state)
         packet = sample.packet
@@ -205,8 +175,7 @@ class ControlLoop:
         pressed = bool(packet.buttons & BUTTON_ENGAGE)
         if self.engaged:
             if fault is not None:
-                self._disengage(self._unless_stall(fault, now_s - STALL_AFTERMATH_S, now_s, self._stall_fault_min_s)
-                                if fault in _STALL_FAULTS else fault, now_s)
+                self._disengage(self._stalls.fault(fault, now_s), now_s)
                 return
             if sample.source != self._source:
                 self._disengage("source_change", now_s)
@@ -225,7 +194,7 @@ class ControlLoop:
             return
         if fault is not None:
             # the servo program a host stall halted is re-arming: still the stall's doing
-            if not (self.hold_reason == "host_stall" and fault in _STALL_FAULTS):
+            if not (self.hold_reason == "host_stall" and fault in STALL_FAULTS):
                 self.hold_reason = fault
             self._armed = False  # pressed during a fault: a new press is needed once it clears
             return
@@ -244,7 +213,7 @@ class ControlLoop:
 
     def _engage(self, sample: HapticSample, robot_state, now_s: float) -> None:
         """Take the arm where it is: nothing is sent now; the first target leaves next cycle."""
-        if self._stale_pending is not None:  # the disengage before it is named first, in order
+        if self._stalls.pending:  # the disengage before it is named first, in order
             self._name_stale(now_s, final=True)
         q = tuple(robot_state.q_rad)
         self._q_cmd = q
@@ -263,40 +232,14 @@ class ControlLoop:
         log.info("engaged (source %s, scale %d, locks %s)", sample.source, self.mapper.scale, list(self.mapper.locks))
         self._emit(now_s, "engage", sample.source)
 
-    def _unless_stall(self, reason: str, t0_s: float, t1_s: float, min_s: float = 0.0) -> str:
-        """``host_stall`` when the process was not scheduled in (t0_s, t1_s], for at least
-        *min_s*: the stale input or the halted program is the stall's doing, not the
-        operator's or the robot's."""
-        if self._stall_between is None:
-            return reason
-        stall = self._stall_between(t0_s, t1_s)
-        if stall is None or stall.duration_s < min_s:
-            return reason
-        self.counters["host_stall"] += 1
-        log.info("%s after a host stall (%s)", reason, stall.describe())
-        return "host_stall"
-
     def _name_stale(self, now_s: float, final: bool = False) -> None:
-        """Name the pending stale disengage: ``host_stall`` once a CPU's steal explains the
-        silence; ``haptic_stale`` when VCPU_STEAL_WAIT_S passed (or ``final``) without."""
-        assert self._stale_pending is not None and self._vcpu_stall_between is not None
-        silent_since_s, disengaged_s = self._stale_pending
-        waited = now_s - disengaged_s >= VCPU_STEAL_WAIT_S
-        if not (final or waited) and now_s - self._stale_asked_s < VCPU_STEAL_ASK_EVERY_S:
-            return
-        self._stale_asked_s = now_s
-        stall = self._vcpu_stall_between(silent_since_s, now_s, VCPU_STEAL_FRACTION * self.tracker.stale_s)
-        if stall is None and not (final or waited):
-            return
-        self._stale_pending = None
-        reason = "haptic_stale"
-        if stall is not None:
-            self.counters["host_stall"] += 1
-            log.info("haptic_stale after a host stall (%s)", stall.describe())
-            reason = "host_stall"
-            if self.hold_reason == "haptic_stale":
+        """Announce the pending stale disengage once it is named (stall_names.py)."""
+        named = self._stalls.name_pending(now_s, final)
+        if named is not None:
+            reason, disengaged_s = named
+            if reason == "host_stall" and self.hold_reason == "haptic_stale":
                 self.hold_reason = reason
-        self._announce(reason, disengaged_s)
+            self._announce(reason, disengaged_s)
 
     def _disengage(self, reason: str, now_s: float, announce: bool = True) -> None:
         self.hold_reason = reason

@@ -8,9 +8,10 @@ import pytest
 from grasplook.haptic.packet import BUTTON_ENGAGE, BUTTON_SCALE_UP, BUTTON_TRIAL, HapticPacket
 from grasplook.haptic.tracker import HapticTracker
 from grasplook.kinematics import IKSolver, get_model, tcp2base
-from grasplook.teleop.control import VCPU_STEAL_WAIT_S, ControlLoop
+from grasplook.teleop.control import ControlLoop
 from grasplook.teleop.mapping import WorkspaceMapper
 from grasplook.teleop.motion import MotionStepper
+from grasplook.teleop.stall_names import VCPU_STEAL_WAIT_S
 from grasplook.teleop.workspace import Workspace
 
 MODEL = get_model("ur3")
