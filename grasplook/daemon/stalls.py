@@ -24,13 +24,14 @@ for ~100 ms. The daemon sees only the silence (input gone stale). The host's ste
 one CPU (``/proc/stat`` ``cpuN``) tells it: :meth:`StallMonitor.vcpu_stall_between` finds a CPU
 whose steal rose by the silence, and the stall is counted as kind ``vcpu``. The guest accounts
 a CPU's steal only once the CPU runs again, so the question is asked again for a moment after
-the silence (teleop/control.py waits for the answer before naming the disengage).
+the silence (teleop/stall_names.py waits for the answer before naming the disengage).
 """
 
 from __future__ import annotations
 
 import collections
 import logging
+import math
 import os
 import threading
 import time
@@ -137,6 +138,7 @@ class StallMonitor:
         self._cpu_steal = cpu_steal
         self._cpu_steals: collections.deque[tuple[float, tuple[float, ...]]] = collections.deque(maxlen=CPU_STEAL_KEEP)
         self._sample_cpu_steal(self._last_s)
+        self._vcpu_counted_s = -math.inf  # when the newest vcpu stall was counted
         self.recent: collections.deque[Stall] = collections.deque(maxlen=keep)
         self.count = 0
         self.total_s = 0.0
@@ -178,16 +180,16 @@ class StallMonitor:
         if steal is not None:
             self._cpu_steals.append((now_s, steal))
 
-    def _cpu_steal_rise(self, since_s: float) -> tuple[int, float] | None:
+    def _cpu_steal_rise(self, since_s: float, now: tuple[float, ...] | None = None) -> tuple[int, float] | None:
         """(CPU, seconds): the CPU whose steal rose most from the newest sample at or before
-        *since_s* to now, and by how much; None without a sample that old (or off Linux).
-        Called with the lock held."""
+        *since_s* to *now* (read if not given), and by how much; None without a sample that old
+        (or off Linux). Called with the lock held."""
         base = None
         for t_s, steal in reversed(self._cpu_steals):
             if t_s <= since_s:
                 base = steal
                 break
-        now = self._cpu_steal()
+        now = self._cpu_steal() if now is None else now
         if base is None or now is None or len(now) != len(base):
             return None
         rise = [b - a for a, b in zip(base, now)]
@@ -200,12 +202,16 @@ class StallMonitor:
         Counted (kind ``vcpu``) and reported like any stall when found; ask again a moment later
         when not (a CPU's steal is accounted once it runs again)."""
         with self._lock:
-            rise = self._cpu_steal_rise(t0_s)
-            if rise is None or rise[1] < min_steal_s:
+            now = self._cpu_steal()
+            # the steal a vcpu stall found before is not found again by a silence that began earlier
+            rise = self._cpu_steal_rise(max(t0_s, self._vcpu_counted_s), now)
+            if rise is None or rise[1] < min_steal_s or now is None:
                 return None
             cpu, stolen_s = rise
             stall = Stall(t0_s, min(t1_s, t0_s + stolen_s), 0.0, None, stolen_s, cpu)
             self._note(stall)
+            self._vcpu_counted_s = self._clock()
+            self._cpu_steals.append((self._vcpu_counted_s, now))
         if self.on_stall is not None:
             self.on_stall(stall)
         return stall

@@ -89,6 +89,8 @@ def test_one_cpu_taken_while_the_process_ran_is_a_vcpu_stall():
     assert stall.duration_s == pytest.approx(0.110) and "CPU 0 taken by the host for 110 ms" in stall.describe()
     assert m.count == 1 and m.status()["by_kind"] == {"vcpu": 1} and seen == [stall]
     assert stall.as_event()["kind"] == "vcpu" and stall.as_event()["cpu"] == 0
+    c.advance(0.02, cpu_s=0.01)
+    assert m.vcpu_stall_between(t0, c.t, 0.05) is None and m.count == 1  # that steal is counted once
 
 
 def test_steal_before_the_silence_or_too_little_of_it_is_no_vcpu_stall():
