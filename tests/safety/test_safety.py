@@ -95,11 +95,13 @@ async def test_link_stall_watchdog_halts_the_arm(harness):
     await asyncio.sleep(0.5)
     await harness.engaged_again()
     harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
+    # a host stall may already have tripped the watchdog on the way here: wait for a new report
+    lost = "grasplook: heartbeat lost, stopping the arm"
+    reports = harness.mock_robot.arm.log.count(lost)
     harness.mock_robot.set_streaming(False)  # no state packages → no heartbeats from the driver
     # the program's own watchdog: it reports, then stopj brings every joint to rest (a program
     # that only stopped calling servoj would creep on toward its last target)
-    await harness.wait_for(lambda: "grasplook: heartbeat lost, stopping the arm" in harness.mock_robot.arm.log, 2.0,
-                           "watchdog stop")
+    await harness.wait_for(lambda: harness.mock_robot.arm.log.count(lost) > reports, 2.0, "watchdog stop")
     await harness.wait_for(lambda: harness.mock_robot.history()[-1].qd_rad_s == (0.0,) * 6, 1.0, "standstill")
     harness.mock_robot.set_streaming(True)
     await move
