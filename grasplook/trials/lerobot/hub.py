@@ -19,7 +19,8 @@ def push_to_hub(root: Path, repo_id: str, private: bool = False) -> str:
     try:
         from huggingface_hub import HfApi
     except ImportError as exc:
-        raise ExportError("--push-to-hub needs huggingface_hub: pip install 'grasplook[lerobot]'") from exc
+        raise ExportError("--push-to-hub needs huggingface_hub (not in the lerobot extra): "
+                          "pip install huggingface_hub") from exc
     api = HfApi()
     try:
         api.whoami()
