@@ -78,8 +78,11 @@ class Daemon:
         return disengages_in(self.log())
 
     def operator(self, **kw) -> HapticSender:
-        """A haptic sender that carries on (release, press) after a host stall disengaged it, and only then."""
-        return HapticSender(self.udp, carry_on=lambda: self.disengages()[-1:] == ["host_stall"], **kw)
+        """A haptic sender that carries on (release, press) after a host stall disengaged it, and only then.
+
+        The newest engage or disengage in the log decides: a stale disengage whose verdict is
+        pending (named within 0.3 s) is not in the log yet, and the one before it is not its name."""
+        return HapticSender(self.udp, carry_on=lambda: engage_events_in(self.log())[-1:] == ["host_stall"], **kw)
 
     def terminate(self, timeout_s: float = 10.0) -> int:
         if self.process.poll() is None:
@@ -89,6 +92,12 @@ class Daemon:
 
 def disengages_in(log: str) -> list[str]:
     return [line.split("disengaged: ", 1)[1].split()[0] for line in log.splitlines() if "disengaged: " in line]
+
+
+def engage_events_in(log: str) -> list[str]:
+    """Each engage ("engaged") and disengage (its reason) in the log, in order."""
+    return [line.split("disengaged: ", 1)[1].split()[0] if "disengaged: " in line else "engaged"
+            for line in log.splitlines() if "disengaged: " in line or "engaged (source " in line]
 
 
 def spawn_daemon(tmp_path: Path, extra_env: dict | None = None, args: tuple = (),

@@ -104,8 +104,18 @@ async def test_twin_streams_state_at_50_hz_with_consecutive_seq(daemon):
     missing = sum(b - a - 1 for a, b in zip(seqs, seqs[1:]))
     assert all(b > a for a, b in zip(seqs, seqs[1:])) and missing == dropped, (seqs, dropped)
     assert missing == 0 or stalled_s > 0, (seqs, dropped)
-    rate_hz = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0] - stalled_s)
-    assert 45.0 <= rate_hz <= 55.0, (rate_hz, stalled_s)
+    # The rate over the steady intervals. A host stall freezes the daemon and this client together
+    # and shows as one long interval (the broadcast skips the ticks it missed, one send on waking);
+    # those must add up to no more than the stalls the daemon counted (a stall before the first
+    # or after the last state counts there too), each give or take two periods, and one ~0.1 s
+    # silence beside (the host taking this client's vCPU alone, docs/deployment.md).
+    period_s = 1 / 50
+    intervals_s = [b - a for a, b in zip(arrivals, arrivals[1:])]
+    gaps_s = [d for d in intervals_s if d > 3 * period_s]
+    steady_s = [d for d in intervals_s if d <= 3 * period_s]
+    assert sum(gaps_s) <= stalled_s + 2 * period_s * len(gaps_s) + 0.11, (gaps_s, stalled_s)
+    rate_hz = len(steady_s) / sum(steady_s)
+    assert 45.0 <= rate_hz <= 55.0, (rate_hz, gaps_s, stalled_s)
     assert daemon.terminate() == 0
 
 

@@ -19,9 +19,12 @@ class Harness:
         self.endpoints = endpoints
         self.mock_robot = app.mocks[0]
         # The operator carries on after a host stall disengaged them (release, press, make up
-        # the lost ground), and only then: any other disengage is what a test is about.
+        # the lost ground), and only then: any other disengage is what a test is about. A stale
+        # input whose verdict is still pending (named within 0.3 s, stall_names.py) holds as
+        # haptic_stale while last_disengage still names the disengage before it: wait for it.
         self.haptic = HapticSender(tuple(_split(endpoints.haptic_udp)),
-                                   carry_on=lambda: app.control.last_disengage == "host_stall",
+                                   carry_on=lambda: (app.control.last_disengage == "host_stall"
+                                                     and app.control.hold_reason != "haptic_stale"),
                                    clutch=lambda: app.mapper.mode == "clutch")
 
     async def wait_ready(self, timeout_s: float = 10.0) -> None:
