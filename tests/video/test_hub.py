@@ -117,8 +117,10 @@ async def test_recording_at_its_own_rate_hands_over_the_jpeg():
     started_s = time.monotonic()
     hub.set_recorder(lambda channel, t_s, jpeg: written.append((channel, t_s, jpeg)))
     frames = await _collect(hub, 1.0, wanted=lambda index: False)
+    ran_s = time.monotonic() - started_s  # the 1 s and the stop, longer where a host stall came in them
     assert frames == []
-    assert 3 <= len(written) <= 7, len(written)
+    # 5 a second, plus the first frame and the one catch-up the schedule allows after a stall
+    assert 3 <= len(written) <= 5 * ran_s + 2, (len(written), ran_s)
     channel, t_s, jpeg = written[-1]
     # the finished JPEG as bytes: base64 and JSON happen in the video recorder's child
     assert channel == "video/rec" and isinstance(jpeg, bytes) and jpeg[:2] == b"\xff\xd8"
