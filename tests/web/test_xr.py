@@ -156,14 +156,18 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
     # start to end must move the tool 10 cm (x scale 2) along base z, within 5 mm, and no
     # sideways. At the emulator's default severity a stall comes every 2 s or so and can cut a
     # stroke short: press again and make the next stroke, as an operator would (bounded).
+    # Up from below the middle of the first stroke's span, down from above it: strokes cut short
+    # do not walk the tool out to the workspace's edge, where a whole one could not be made.
     strokes: list[list[float]] = []
-    for attempt in range(12):
+    tries: list[str] = []  # each stroke's direction, travel and end, for the failure message
+    middle_z = _tcp(browser)[2] + 0.05
+    for _ in range(12):
         if not browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged"):
             _engage(browser, daemon)
         time.sleep(0.5)
         disengaged_before = len(disengages_in(daemon["log"].read_text(errors="replace")))
         start = _tcp(browser)
-        up = 1.0 if attempt % 2 == 0 else -1.0
+        up = 1.0 if start[2] < middle_z else -1.0
         browser.execute_script(f"window.xrDevice.controllers.right.position.y += {0.05 * up};")  # WebXR up = base +z
         deadline = time.monotonic() + 10
         moved = [0.0, 0.0, 0.0]
@@ -178,6 +182,9 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
         # (the page's state lags the daemon after a stall: a stroke begun on a stale "engaged" ends
         # disengaged with its disengage logged before the stroke, and is not a whole one either)
         still = browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged")
+        teleop = browser.execute_script("return window.grasplookViewer.twin.state.teleop")
+        tries.append(f"{'up' if up > 0 else 'down'} from z {start[2]:.3f}: {moved[2]:+.3f} m, "
+                     f"engaged {still}, limit {teleop.get('limit')}")
         named_by = time.monotonic() + 2.0  # a stale disengage is named up to 0.3 s after it
         while not still and time.monotonic() < named_by and \
                 len(disengages_in(daemon["log"].read_text(errors="replace"))) == disengaged_before:
@@ -188,7 +195,7 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
         elif not stopped_by_the_machine():
             break
     disengages = disengages_in(daemon["log"].read_text(errors="replace"))
-    assert len(strokes) == 1, (strokes, disengages)
+    assert len(strokes) == 1, (tries, disengages)
     (moved,) = strokes
     assert abs(moved[2] - 0.10) < 0.005 and math.hypot(moved[0], moved[1]) < 0.005, (strokes, disengages)
 
