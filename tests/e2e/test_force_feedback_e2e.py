@@ -95,7 +95,11 @@ async def test_pushing_into_the_floor_feels_the_wall_and_releasing_zeroes_it(dae
     push = [r for r in engaged if r["t_s"] < 4.0 + 0.5]
     bins = [[r["fz_n"] for r in push if lo <= past(r) < lo + 0.004] for lo in (0.002, 0.008, 0.014)]
     means = [sum(b) / len(b) for b in bins if b]
-    assert len(means) == 3 and means[0] < means[1] < means[2], means
+    # (a host stall while the handle crossed a bin leaves it empty: the sender skips the packets
+    # it missed, as a device does; then the other two must still rise)
+    stalled = any(b["t_s"] - a["t_s"] >= 0.04 for a, b in zip(push, push[1:]))
+    assert len(means) == 3 or (stalled and len(means) == 2), (means, stalled)
+    assert all(a < b for a, b in zip(means, means[1:])), means
     assert all(abs(r["fx_n"]) < 0.5 and abs(r["fy_n"]) < 0.5 for r in engaged)
     # Held 2 cm past: stiffness × 2 cm (±10 %), upward (inside), capped.
     held = [r for r in engaged if 4.4 <= r["t_s"] <= 4.9 and past(r) > 0.019]
