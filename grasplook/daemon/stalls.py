@@ -203,9 +203,11 @@ class StallMonitor:
         when not (a CPU's steal is accounted once it runs again)."""
         with self._lock:
             now = self._cpu_steal()
+            if now is None:
+                return None
             # the steal a vcpu stall found before is not found again by a silence that began earlier
             rise = self._cpu_steal_rise(max(t0_s, self._vcpu_counted_s), now)
-            if rise is None or rise[1] < min_steal_s or now is None:
+            if rise is None or rise[1] < min_steal_s:
                 return None
             cpu, stolen_s = rise
             stall = Stall(t0_s, min(t1_s, t0_s + stolen_s), 0.0, None, stolen_s, cpu)

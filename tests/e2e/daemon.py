@@ -77,12 +77,16 @@ class Daemon:
         """Every disengage's reason, from the daemon's log ("disengaged: REASON")."""
         return disengages_in(self.log())
 
-    def operator(self, **kw) -> HapticSender:
-        """A haptic sender that carries on (release, press) after a host stall disengaged it, and only then.
+    def operator(self, carry_on_after: tuple[str, ...] = ("host_stall",), **kw) -> HapticSender:
+        """A haptic sender that carries on (release, press) after a disengage named in
+        *carry_on_after* (a host stall), and only then.
 
         The newest engage or disengage in the log decides: a stale disengage whose verdict is
         pending (named within 0.3 s) is not in the log yet, and the one before it is not its name."""
-        return HapticSender(self.udp, carry_on=lambda: engage_events_in(self.log())[-1:] == ["host_stall"], **kw)
+        def carry_on() -> bool:
+            events = engage_events_in(self.log())
+            return bool(events) and events[-1] in carry_on_after
+        return HapticSender(self.udp, carry_on=carry_on, **kw)
 
     def terminate(self, timeout_s: float = 10.0) -> int:
         if self.process.poll() is None:
@@ -90,14 +94,15 @@ class Daemon:
         return self.process.wait(timeout_s)
 
 
-def disengages_in(log: str) -> list[str]:
-    return [line.split("disengaged: ", 1)[1].split()[0] for line in log.splitlines() if "disengaged: " in line]
-
-
 def engage_events_in(log: str) -> list[str]:
     """Each engage ("engaged") and disengage (its reason) in the log, in order."""
     return [line.split("disengaged: ", 1)[1].split()[0] if "disengaged: " in line else "engaged"
             for line in log.splitlines() if "disengaged: " in line or "engaged (source " in line]
+
+
+def disengages_in(log: str) -> list[str]:
+    """Each disengage's reason in the log, in order."""
+    return [event for event in engage_events_in(log) if event != "engaged"]
 
 
 def spawn_daemon(tmp_path: Path, extra_env: dict | None = None, args: tuple = (),

@@ -10,7 +10,7 @@ from websockets.asyncio.client import connect
 
 from grasplook.config import Settings
 from grasplook.kinematics import IKSolver, get_model, tcp2base
-from tests.e2e.daemon import HapticSender, JointWatcher, engage_events_in
+from tests.e2e.daemon import JointWatcher
 
 pytestmark = pytest.mark.slow
 
@@ -55,8 +55,7 @@ async def test_engaged_motion_reaches_the_ik_solution_and_sigterm_exits_0(daemon
     # CPUs (seen once in a plain clean-clone run: 0.3 s after the engage, no stall, rightly
     # haptic_stale). Staleness is tested in tests/safety and at the end of this test (one packet
     # after a pause, sent without the re-press).
-    haptic = HapticSender(daemon.udp, carry_on=lambda: engage_events_in(daemon.log())[-1:] in (
-        ["host_stall"], ["haptic_stale"]))
+    haptic = daemon.operator(carry_on_after=("host_stall", "haptic_stale"))
     try:
         await watcher.wait_samples(5)
         assert watcher.q == pytest.approx(Q_START, abs=1e-6)
