@@ -155,10 +155,15 @@ async def test_cb3_model_runs_at_125_hz():
             await client.setup_outputs(("timestamp",), 500.0)
         await client.setup_outputs(("timestamp",), 125.0)
         await client.start()
-        await asyncio.sleep(0.3)
+        for _ in range(500):  # 25 samples at 125 Hz take 0.2 s; a host stall can stretch that
+            if len(received) >= 25:
+                break
+            await asyncio.sleep(0.01)
         client.close()
-        assert 20 < len(received) < 50
-        assert round((received[-1] - received[-2]) * 125) == 1
+        assert len(received) >= 25, f"{len(received)} samples in 5 s"
+        # one package per 8 ms controller cycle, each with its own timestamp (a stall's backlog
+        # is caught up, not skipped)
+        assert all(round((b - a) * 125, 3) == 1 for a, b in zip(received, received[1:])), received
     finally:
         await robot.stop()
 

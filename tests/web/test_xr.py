@@ -178,21 +178,23 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
                 break
             if not browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged"):
                 break
-        time.sleep(0.3)  # a stall that froze the page just now shows in the log by then
-        # (the page's state lags the daemon after a stall: a stroke begun on a stale "engaged" ends
-        # disengaged with its disengage logged before the stroke, and is not a whole one either)
+        reached = abs(moved[2] - 0.10 * up) < 0.005
+        time.sleep(0.3)  # settled; and a stall that froze the page just now shows in the log by then
+        moved = [a - b for a, b in zip(_tcp(browser), start)]  # where the stroke ended, not where a poll met it
         still = browser.execute_script("return window.grasplookViewer.twin.state.teleop.engaged")
         teleop = browser.execute_script("return window.grasplookViewer.twin.state.teleop")
         tries.append(f"{'up' if up > 0 else 'down'} from z {start[2]:.3f}: {moved[2]:+.3f} m, "
                      f"engaged {still}, limit {teleop.get('limit')}")
+        if reached:
+            # A whole stroke: a disengage stops the arm short and nothing engages again within a
+            # stroke, so the tool got there engaged; a stall after it does not undo it.
+            strokes.append([m * up for m in moved])
+            break
         named_by = time.monotonic() + 2.0  # a stale disengage is named up to 0.3 s after it
         while not still and time.monotonic() < named_by and \
                 len(disengages_in(daemon["log"].read_text(errors="replace"))) == disengaged_before:
             time.sleep(0.1)
-        if still and len(disengages_in(daemon["log"].read_text(errors="replace"))) == disengaged_before:
-            strokes.append([m * up for m in moved])  # a whole stroke, engaged throughout
-            break
-        elif not stopped_by_the_machine():
+        if not stopped_by_the_machine():
             break
     disengages = disengages_in(daemon["log"].read_text(errors="replace"))
     assert len(strokes) == 1, (tries, disengages)
