@@ -3,6 +3,8 @@
 import hashlib
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -175,3 +177,20 @@ def test_cli_module_imports_no_heavy_packages():
             "print(sorted(m for m in ('torch', 'cv2', 'numpy', 'pycocotools') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.timeout(180)
+def test_parallel_generation_at_full_size_finishes(tmp_path):
+    """At the default sizes, building the cut-out bank runs OpenCV's thread pool in the parent;
+    workers forked after it waited forever on that pool's lock (a 3500-image run made no image
+    in minutes). Spawned workers do not inherit it."""
+    out = tmp_path / "full"
+    try:
+        run = subprocess.run([sys.executable, "-m", "grasplook", "dataset", "generate", "--out", str(out),
+                              "--images", "4", "--seed", "3", "--workers", "2", "--quiet"],
+                             capture_output=True, text=True, timeout=150)
+    except subprocess.TimeoutExpired:
+        made = len(list((out / "parts").glob("*.json")))
+        raise AssertionError(f"two workers made {made} of 4 images in 150 s") from None
+    assert run.returncode == 0, run.stderr
+    assert len(list((out / "parts").glob("*.json"))) == 4

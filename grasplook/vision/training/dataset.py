@@ -160,7 +160,10 @@ def generate(out_dir, params: DatasetParams, workers: int = 1, progress: bool = 
         else:
             import multiprocessing as mp
 
-            ctx = mp.get_context("spawn" if os.name == "nt" else "fork")
+            # spawn, not fork: build_bank ran OpenCV's thread pool in this process; a forked
+            # child inherits the pool without its threads, and its cv2.setNumThreads(1) then
+            # waits forever for them (pthread_cond_destroy, seen in gdb)
+            ctx = mp.get_context("spawn")
             with ctx.Pool(workers, initializer=_init_worker, initargs=(str(out), params, bank, bgs)) as pool:
                 for _ in pool.imap_unordered(_make_one, todo, chunksize=4):
                     bar.update(1)
