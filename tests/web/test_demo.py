@@ -66,7 +66,7 @@ def test_demo_lists_labelled_instruments_within_10_s_and_keeps_them(browser, scr
         while labels is None:
             ran_s, frames, perception = window()
             if ran_s >= 10.0 and frames >= frames_in_10_s:
-                # Known gap (issue 25): the shipped detector is weak (mask AP50 ~21,
+                # Known gap (issue 25): the shipped detector is weak (mask AP50 ~44,
                 # docs/vision-training.md); whether it finds one instrument in the frames of the
                 # first 10 s is luck. Perception running (the frames) is not: that fails below.
                 pytest.xfail(f"no instrument listed within 10 s of the daemon being ready ({ran_s:.1f} s run, "
