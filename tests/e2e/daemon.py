@@ -79,14 +79,8 @@ class Daemon:
 
     def operator(self, carry_on_after: tuple[str, ...] = ("host_stall",), **kw) -> HapticSender:
         """A haptic sender that carries on (release, press) after a disengage named in
-        *carry_on_after* (a host stall), and only then.
-
-        The newest engage or disengage in the log decides: a stale disengage whose verdict is
-        pending (named within 0.3 s) is not in the log yet, and the one before it is not its name."""
-        def carry_on() -> bool:
-            events = engage_events_in(self.log())
-            return bool(events) and events[-1] in carry_on_after
-        return HapticSender(self.udp, carry_on=carry_on, **kw)
+        *carry_on_after* (a host stall), and only then (``stopped_by``)."""
+        return HapticSender(self.udp, carry_on=lambda: stopped_by(self.log(), carry_on_after), **kw)
 
     def terminate(self, timeout_s: float = 10.0) -> int:
         if self.process.poll() is None:
@@ -103,6 +97,14 @@ def engage_events_in(log: str) -> list[str]:
 def disengages_in(log: str) -> list[str]:
     """Each disengage's reason in the log, in order."""
     return [event for event in engage_events_in(log) if event != "engaged"]
+
+
+def stopped_by(log: str, reasons: tuple[str, ...]) -> bool:
+    """Whether the newest engage or disengage in the log is a disengage named in *reasons*: the
+    tests' operators carry on after one. A stale disengage whose verdict is pending (named
+    within 0.3 s) is not in the log yet, and the disengage before it is not its name."""
+    events = engage_events_in(log)
+    return bool(events) and events[-1] in reasons
 
 
 def spawn_daemon(tmp_path: Path, extra_env: dict | None = None, args: tuple = (),

@@ -26,7 +26,7 @@ import pytest
 from twin_fake import free_port
 from viewer_helpers import arm_pixels, wait_for
 
-from tests.e2e.daemon import disengages_in
+from tests.e2e.daemon import disengages_in, stopped_by
 
 # A daemon start with perception and cameras, then seconds of watching: 20-40 s here, more
 # under host stalls (make test-stalls).
@@ -193,7 +193,7 @@ def test_viewer_on_the_real_daemon(browser, screenshot, daemon):
         # the sender's packets late past the stale limit right after stalls: the daemon's verdict
         # on a stale sender is tested in tests/safety; this test is about the page, and an
         # operator presses again after either.
-        return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] in (["host_stall"], ["haptic_stale"])
+        return stopped_by(daemon["log"].read_text(errors="replace"), ("host_stall", "haptic_stale"))
 
     sender = HapticSender(daemon["haptic_udp"], carry_on=stopped_by_the_machine)
     sender.start()

@@ -13,7 +13,7 @@ import pytest
 from test_viewer_daemon import run_daemon
 from viewer_helpers import wait_for
 
-from tests.e2e.daemon import disengages_in
+from tests.e2e.daemon import disengages_in, stopped_by
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 IWER = Path(__file__).resolve().parent / "vendor" / "iwer.min.js"
@@ -150,7 +150,7 @@ def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
     def stopped_by_the_machine() -> bool:
         # a host stall, or SwiftShader's few frames a second on a loaded CI machine going
         # silent for longer than the stale limit: an operator squeezes again
-        return disengages_in(daemon["log"].read_text(errors="replace"))[-1:] in (["host_stall"], ["haptic_stale"])
+        return stopped_by(daemon["log"].read_text(errors="replace"), ("host_stall", "haptic_stale"))
 
     # The operator's hand moves in strokes of 5 cm, up then down; a stroke that ran engaged from
     # start to end must move the tool 10 cm (x scale 2) along base z, within 5 mm, and no
