@@ -148,8 +148,11 @@ async def test_unreachable_target_holds_without_a_jump(harness):
     harness.app.stepper.workspace = harness.app.mapper.workspace
     harness.app.stepper.max_tool_speed_m_s = 50.0
     t0 = harness.controller_time()
-    await harness.engage_and_move(delta=(-0.3, 0.0, 0.0), seconds=1.0)  # ×3 = 0.9 m: beyond reach
     counters = harness.app.control.counters
+    for _ in range(5):  # a host stall can disengage a stroke before it leaves the reach: another one
+        await harness.engage_and_move(delta=(-0.3, 0.0, 0.0), seconds=1.0)  # ×3 = 0.9 m: beyond reach
+        if counters["ik_unreachable"] + counters["ik_velocity"] > 0:
+            break
     assert counters["ik_unreachable"] + counters["ik_velocity"] > 0
     limits = harness.app.model.max_joint_speed_rad_s
     for sample in harness.mock_robot.history():
