@@ -1,4 +1,4 @@
-"""``grasplook dataset generate``, ``train``, ``evaluate``, ``export``.
+"""``grasplook dataset generate`` / ``scene``, ``train``, ``evaluate``, ``export``.
 
 Only argparse at module level: torch, cv2 and pycocotools load inside the handlers.
 """
@@ -9,7 +9,8 @@ import argparse
 
 
 def add_commands(subparsers) -> None:
-    ds = subparsers.add_parser("dataset", help="synthetic cut-and-paste dataset (COCO format)")
+    ds = subparsers.add_parser("dataset", help="training datasets (COCO format): cut-and-paste composites, "
+                                               "mock-camera frames")
     ds_sub = ds.add_subparsers(dest="dataset_command", metavar="ACTION")
     gen = ds_sub.add_parser("generate", help="generate images and COCO annotations")
     gen.add_argument("--out", required=True, help="output folder (re-run to resume)")
@@ -23,6 +24,19 @@ def add_commands(subparsers) -> None:
     gen.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=_dataset_generate)
+    sc = ds_sub.add_parser("scene", help="mock-camera frames of the lab scene with their ground truth",
+                           description="Frames the mock camera renders of the lab scene (scene seeds 1000 and up, "
+                                       "cameras around the arm's home view), as COCO instances in the layout of "
+                                       "`dataset generate`; train on both with --data A --data B.")
+    sc.add_argument("--out", required=True, help="output folder (re-run to resume)")
+    sc.add_argument("--images", type=int, default=2000, help="number of frames (default 2000)")
+    sc.add_argument("--seed", type=int, default=0, help="random seed (same seed, same frames)")
+    sc.add_argument("--size", default="848x480", help="frame size WIDTHxHEIGHT (default 848x480, the camera's)")
+    sc.add_argument("--train-fraction", type=float, default=1.0, help="share of frames in train (default 1.0)")
+    sc.add_argument("--frames-per-scene", type=int, default=4, help="frames of each scene layout (default 4)")
+    sc.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    sc.add_argument("--quiet", action="store_true", help="no progress bar")
+    sc.set_defaults(func=_dataset_scene)
     ds.set_defaults(func=lambda args: (ds.print_help(), 2)[1])
 
     tr = subparsers.add_parser("train", help="train Mask R-CNN on a COCO dataset")
@@ -68,9 +82,7 @@ def _parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _dataset_generate(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
+def _check_common(args: argparse.Namespace) -> None:
     from grasplook.errors import UsageError
 
     if args.images <= 0:
@@ -79,21 +91,13 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         raise UsageError(f"--train-fraction: must be within 0..1, got {args.train_fraction}")
     if args.workers <= 0:
         raise UsageError(f"--workers: must be positive, got {args.workers}")
-    if args.cutouts_per_class <= 0:
-        raise UsageError(f"--cutouts-per-class: must be positive, got {args.cutouts_per_class}")
-    for opt in ("cutouts", "backgrounds"):
-        p = getattr(args, opt)
-        if p and not Path(p).is_dir():
-            raise UsageError(f"--{opt}: {p} is not a directory")
-    w, h = _parse_size(args.size)
+
+
+def _run_generate(args: argparse.Namespace, params) -> int:
     import time
 
-    from grasplook.vision.training.dataset import DatasetParams, generate
+    from grasplook.vision.training.dataset import generate
 
-    params = DatasetParams(images=args.images, seed=args.seed, width=w, height=h,
-                           train_fraction=args.train_fraction, cutouts_per_class=args.cutouts_per_class,
-                           cutouts_dir=str(Path(args.cutouts).resolve()) if args.cutouts else None,
-                           backgrounds_dir=str(Path(args.backgrounds).resolve()) if args.backgrounds else None)
     t0 = time.monotonic()
     counts = generate(args.out, params, workers=args.workers, progress=not args.quiet)
     dt = time.monotonic() - t0
@@ -101,6 +105,42 @@ def _dataset_generate(args: argparse.Namespace) -> int:
     print(f"{args.out}: {counts['train']} train + {counts['test']} test images "
           f"({counts['generated']} generated now, {rate:.1f} images/s)")
     return 0
+
+
+def _dataset_scene(args: argparse.Namespace) -> int:
+    from grasplook.errors import UsageError
+
+    _check_common(args)
+    if args.frames_per_scene <= 0:
+        raise UsageError(f"--frames-per-scene: must be positive, got {args.frames_per_scene}")
+    w, h = _parse_size(args.size)
+    from grasplook.mocks.camera.dataset import SceneFrameParams
+
+    return _run_generate(args, SceneFrameParams(images=args.images, seed=args.seed, width=w, height=h,
+                                                train_fraction=args.train_fraction,
+                                                frames_per_scene=args.frames_per_scene))
+
+
+def _dataset_generate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from grasplook.errors import UsageError
+
+    _check_common(args)
+    if args.cutouts_per_class <= 0:
+        raise UsageError(f"--cutouts-per-class: must be positive, got {args.cutouts_per_class}")
+    for opt in ("cutouts", "backgrounds"):
+        p = getattr(args, opt)
+        if p and not Path(p).is_dir():
+            raise UsageError(f"--{opt}: {p} is not a directory")
+    w, h = _parse_size(args.size)
+    from grasplook.vision.training.dataset import DatasetParams
+
+    params = DatasetParams(images=args.images, seed=args.seed, width=w, height=h,
+                           train_fraction=args.train_fraction, cutouts_per_class=args.cutouts_per_class,
+                           cutouts_dir=str(Path(args.cutouts).resolve()) if args.cutouts else None,
+                           backgrounds_dir=str(Path(args.backgrounds).resolve()) if args.backgrounds else None)
+    return _run_generate(args, params)
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -1,4 +1,7 @@
-"""Dataset generation driver: cut-out bank, backgrounds, parallel compositing, COCO files.
+"""Dataset generation driver: images rendered in parallel into a COCO folder, and the
+cut-and-paste composites' source (cut-out bank, backgrounds). Another source, the mock
+camera's frames of the lab scene, is ``grasplook/mocks/camera/dataset.py``; both are an
+``ImageSource`` and write the same layout.
 
 Layout written under ``out``::
 
@@ -23,7 +26,7 @@ import json
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -49,12 +52,43 @@ class DatasetParams:
     cutouts_dir: str | None = None
     backgrounds_dir: str | None = None
 
+    FORMAT: ClassVar[str] = "grasplook-synthetic-1"
+    DESCRIPTION: ClassVar[str] = "GraspLook synthetic lab instruments"
+
     @property
     def n_train(self) -> int:
         return int(round(self.train_fraction * self.images))
 
+    def prepare(self):
+        """What every image draws from (built once, sent to each worker): the cut-out bank."""
+        return build_bank(self)
 
-def split_of(index: int, params: DatasetParams) -> str:
+    def render(self, index: int, state) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]:
+        return render_image(index, self, *state)
+
+
+class ImageSource(Protocol):
+    """What ``generate`` writes: a frozen dataclass of parameters (``images``, ``seed``,
+    ``width``, ``height``, ``jpeg_quality``, ``n_train``; its fields are the dataset's
+    identity in ``dataset.json``) that renders image *index* from ``prepare()``'s state."""
+
+    FORMAT: ClassVar[str]
+    DESCRIPTION: ClassVar[str]
+    images: int
+    seed: int
+    width: int
+    height: int
+    jpeg_quality: int
+
+    @property
+    def n_train(self) -> int: ...
+
+    def prepare(self) -> Any: ...
+
+    def render(self, index: int, state: Any) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]: ...
+
+
+def split_of(index: int, params: ImageSource) -> str:
     return "train" if index < params.n_train else "test"
 
 
@@ -83,11 +117,11 @@ def build_bank(params: DatasetParams) -> tuple[dict[str, list[np.ndarray]], list
 _WORKER: dict = {}
 
 
-def _init_worker(out: str, params: DatasetParams, bank, bgs) -> None:
+def _init_worker(out: str, params: ImageSource, state) -> None:
     import cv2
 
     cv2.setNumThreads(1)
-    _WORKER.update(out=Path(out), params=params, bank=bank, bgs=bgs)
+    _WORKER.update(out=Path(out), params=params, state=state)
 
 
 def render_image(index: int, params: DatasetParams, bank, bgs):
@@ -111,7 +145,7 @@ def _make_one(index: int) -> int:
 
     out, params = _WORKER["out"], _WORKER["params"]
     split = split_of(index, params)
-    img, instances = render_image(index, params, _WORKER["bank"], _WORKER["bgs"])
+    img, instances = params.render(index, _WORKER["state"])
     name = f"{index:06d}.jpg"
     path = out / split / name
     tmp = path.with_suffix(".tmp.jpg")
@@ -131,11 +165,11 @@ def _make_one(index: int) -> int:
     return index
 
 
-def generate(out_dir, params: DatasetParams, workers: int = 1, progress: bool = True) -> dict:
+def generate(out_dir, params: ImageSource, workers: int = 1, progress: bool = True) -> dict:
     """Generate (or finish generating) the dataset; returns {"train": n, "test": n, "generated": n}."""
     out = Path(out_dir)
     meta_path = out / "dataset.json"
-    meta = {"format": "grasplook-synthetic-1", "class_names": list(CLASS_NAMES), **asdict(params)}
+    meta = {"format": params.FORMAT, "class_names": list(CLASS_NAMES), **asdict(params)}  # type: ignore[call-overload]
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
         if old != meta:
@@ -147,24 +181,24 @@ def generate(out_dir, params: DatasetParams, workers: int = 1, progress: bool = 
     meta_path.write_text(json.dumps(meta, indent=2))
     todo = [i for i in range(params.images) if not (out / "parts" / f"{i:06d}.json").exists()]
     if todo:
-        bank, bgs = build_bank(params)
+        state = params.prepare()
         from tqdm import tqdm
 
         bar = tqdm(total=params.images, initial=params.images - len(todo), unit="img",
                    desc="dataset", disable=not progress, dynamic_ncols=True)
         if workers <= 1:
-            _init_worker(str(out), params, bank, bgs)
+            _init_worker(str(out), params, state)
             for i in todo:
                 _make_one(i)
                 bar.update(1)
         else:
             import multiprocessing as mp
 
-            # spawn, not fork: build_bank ran OpenCV's thread pool in this process; a forked
+            # spawn, not fork: prepare() ran OpenCV's thread pool in this process; a forked
             # child inherits the pool without its threads, and its cv2.setNumThreads(1) then
             # waits forever for them (pthread_cond_destroy, seen in gdb)
             ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_init_worker, initargs=(str(out), params, bank, bgs)) as pool:
+            with ctx.Pool(workers, initializer=_init_worker, initargs=(str(out), params, state)) as pool:
                 for _ in pool.imap_unordered(_make_one, todo, chunksize=4):
                     bar.update(1)
         bar.close()
@@ -173,11 +207,11 @@ def generate(out_dir, params: DatasetParams, workers: int = 1, progress: bool = 
     return counts
 
 
-def write_coco(out: Path, params: DatasetParams) -> dict:
+def write_coco(out: Path, params: ImageSource) -> dict:
     """Merge the per-image parts into annotations/instances_{train,test}.json."""
     from grasplook.vision.training.coco import categories
 
-    docs: dict[str, dict[str, Any]] = {s: {"info": {"description": "GraspLook synthetic lab instruments",
+    docs: dict[str, dict[str, Any]] = {s: {"info": {"description": params.DESCRIPTION,
                                                     "seed": params.seed},
                                            "images": [], "annotations": [], "categories": categories(CLASS_NAMES)}
                                        for s in ("train", "test")}

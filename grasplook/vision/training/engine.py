@@ -85,6 +85,14 @@ class CocoInstances(torch.utils.data.Dataset):
         return image, target
 
 
+class ConcatInstances(torch.utils.data.ConcatDataset):
+    """Several COCO splits as one dataset (the same classes in the same order)."""
+
+    def __init__(self, parts: list[CocoInstances]) -> None:
+        super().__init__(parts)
+        self.class_names = parts[0].class_names
+
+
 def batch_indices(iteration: int, batch_size: int, n: int, seed: int) -> list[int]:
     """Dataset indices of global batch *iteration*: consecutive slices of per-epoch permutations."""
     out = []
@@ -177,7 +185,7 @@ def load_checkpoint(path) -> dict:
         raise WeightsError(f"{path}: no such checkpoint") from None
 
 
-def train(model, dataset: CocoInstances, cfg: TrainConfig, out_dir, *, device="cpu", resume: dict | None = None,
+def train(model, dataset: "CocoInstances | ConcatInstances", cfg: TrainConfig, out_dir, *, device="cpu", resume: dict | None = None,
           stop_at: int | None = None, progress: bool = True, extra_meta: dict | None = None,
           evaluator: Callable[..., dict] | None = None, eval_every: int = 0) -> dict:
     """Train *model* on *dataset* for ``cfg.iterations`` (or until *stop_at* / ``cfg.max_minutes``).

@@ -60,9 +60,10 @@ def main(args) -> int:
         raise UsageError(f"--eval-every ({args.eval_every}) and --eval-images ({args.eval_images}) must be positive")
     if args.eval_data and not Path(args.eval_data).is_dir():
         raise UsageError(f"--eval-data: {args.eval_data} is not a directory")
-    data = Path(args.data)
-    if not data.is_dir():
-        raise UsageError(f"--data: {data} is not a directory")
+    folders = [Path(d) for d in ([args.data] if isinstance(args.data, (str, Path)) else args.data)]
+    for data in folders:
+        if not data.is_dir():
+            raise UsageError(f"--data: {data} is not a directory")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rank, world, local_rank = engine.dist_info()
@@ -89,7 +90,9 @@ def main(args) -> int:
             print(f"resuming from {ckpt_path} at iteration {resume['iteration']}")
     elif args.resume:
         raise UsageError(f"--resume: {ckpt_path} does not exist")
-    dataset = engine.CocoInstances(annotation_file(data, "train"), data)
+    parts = [engine.CocoInstances(annotation_file(folders[0], "train"), folders[0])]
+    parts += [engine.CocoInstances(annotation_file(d, "train"), d, class_names=parts[0].class_names) for d in folders[1:]]
+    dataset = parts[0] if len(parts) == 1 else engine.ConcatInstances(parts)
     if cfg.batch_size % world:
         raise UsageError(f"--batch-size {cfg.batch_size} is not divisible by the {world} processes")
     torch.manual_seed(cfg.seed)
@@ -100,7 +103,7 @@ def main(args) -> int:
         load_weights_into(model, args.init_weights)
     if rank == 0:
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
-    meta = {"dataset": str(data), "train_images": len(dataset)}
+    meta = {"dataset": " + ".join(str(d) for d in folders), "train_images": len(dataset)}
     evaluator = None
     if args.eval_data and rank == 0:
         from grasplook.vision.training.curve import HeldOutCurve
@@ -137,7 +140,9 @@ def main(args) -> int:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--data", required=True, help="dataset folder (from `grasplook dataset generate`)")
+    p.add_argument("--data", required=True, action="append",
+                   help="dataset folder (from `grasplook dataset generate` or `dataset scene`); repeat to train "
+                        "on several at once, each image drawn alike")
     p.add_argument("--out", required=True, help="run folder: checkpoint, logs, model.pt")
     p.add_argument("--preset", default="cpu", help="paper | resnet50 | cpu | cpu-base | tiny (default: cpu)")
     p.add_argument("--iterations", type=int, help="override the preset's iteration count")
