@@ -185,8 +185,8 @@ def load_checkpoint(path) -> dict:
         raise WeightsError(f"{path}: no such checkpoint") from None
 
 
-def train(model, dataset: "CocoInstances | ConcatInstances", cfg: TrainConfig, out_dir, *, device="cpu", resume: dict | None = None,
-          stop_at: int | None = None, progress: bool = True, extra_meta: dict | None = None,
+def train(model, dataset: "CocoInstances | ConcatInstances", cfg: TrainConfig, out_dir, *, device="cpu",
+          resume: dict | None = None, stop_at: int | None = None, progress: bool = True, extra_meta: dict | None = None,
           evaluator: Callable[..., dict] | None = None, eval_every: int = 0) -> dict:
     """Train *model* on *dataset* for ``cfg.iterations`` (or until *stop_at* / ``cfg.max_minutes``).
 

@@ -91,7 +91,8 @@ def main(args) -> int:
     elif args.resume:
         raise UsageError(f"--resume: {ckpt_path} does not exist")
     parts = [engine.CocoInstances(annotation_file(folders[0], "train"), folders[0])]
-    parts += [engine.CocoInstances(annotation_file(d, "train"), d, class_names=parts[0].class_names) for d in folders[1:]]
+    parts += [engine.CocoInstances(annotation_file(d, "train"), d, class_names=parts[0].class_names)
+              for d in folders[1:]]
     dataset = parts[0] if len(parts) == 1 else engine.ConcatInstances(parts)
     if cfg.batch_size % world:
         raise UsageError(f"--batch-size {cfg.batch_size} is not divisible by the {world} processes")
