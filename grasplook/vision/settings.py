@@ -71,6 +71,8 @@ class PerceptionSettings(BaseModel):
     one_euro_d_cutoff_hz: float = Field(1.0, gt=0.0, description="One Euro: derivative cutoff")
     match_radius_m: float = Field(0.05, gt=0.0, description="a detection joins a track of its class within this distance")
     track_expiry_s: float = Field(1.0, gt=0.0, description="a track in the camera's view but undetected this long leaves the twin")
+    track_expiry_misses: int = Field(
+        2, ge=0, description="... and missed in at least this many frames that saw it (slow perception keeps its tracks)")
     out_of_view_expiry_s: float = Field(
         30.0, gt=0.0, description="a track outside the camera's view (visible: false) stays this long since last detected")
     stale_s: float = Field(0.5, gt=0.0, description="a track undetected this long is flagged stale: true")

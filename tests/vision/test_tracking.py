@@ -44,10 +44,34 @@ def test_two_detections_cannot_share_a_track():
 def test_expiry_removes_track_and_ids_are_not_reused():
     tr = Tracker(expiry_s=0.5)
     (a,) = tr.update([obs("swab", 0.0, 0.0)], 0.0)
+    tr.update([], 0.2, view=_view(0.0))
+    tr.update([], 0.4, view=_view(0.0))              # missed twice, but not yet expiry_s
     assert len(tr.objects(0.4)) == 1
     assert tr.objects(0.6) == []
     (b,) = tr.update([obs("swab", 0.0, 0.7)], 0.7)
     assert b != a
+
+
+def test_slow_perception_keeps_tracks_until_frames_show_them_gone():
+    """Absence is what frames that saw the spot showed: seconds without a frame (a slow
+    detector, a host stall) do not expire a track; two frames that miss it past expiry_s do."""
+    tr = Tracker(expiry_s=0.5, out_of_view_expiry_s=30.0)
+    (a,) = tr.update([obs("swab", 0.0, 0.0)], 0.0, view=_view(0.0))
+    assert [o["id"] for o in tr.objects(3.0)] == [a]   # 3 s and no frame: still listed, stale
+    assert tr.objects(3.0)[0]["stale"] is True
+    tr.update([obs("swab", 0.01, 3.1)], 3.1, view=_view(0.0))   # the next slow frame finds it again
+    tr.update([], 4.0, view=_view(0.0))
+    assert [o["id"] for o in tr.objects(4.0)] == [a]   # one miss is not enough
+    tr.update([], 4.9, view=_view(0.0))
+    assert tr.objects(4.9) == []
+    # frames without a pose (view None) locate nothing and count as no evidence
+    tr2 = Tracker(expiry_s=0.5)
+    tr2.update([obs("swab", 0.0, 0.0)], 0.0, view=_view(0.0))
+    for t in (1.0, 2.0, 3.0):
+        tr2.update([], t, view=None)
+    assert len(tr2.objects(3.0)) == 1
+    # and every track has out_of_view_expiry_s as its limit when frames stop altogether
+    assert tr2.objects(31.0) == []
 
 
 def test_filter_per_track_and_min_hits():
@@ -97,7 +121,8 @@ def test_out_of_view_track_stays_flagged_while_an_in_view_miss_expires():
     objs = {o["id"]: o for o in tr.objects(0.3)}
     assert objs[a]["visible"] is True and objs[a]["stale"] is True
     assert objs[b]["visible"] is False and objs[b]["stale"] is True
-    objs = {o["id"]: o for o in tr.objects(1.0)}   # past expiry_s: the missed swab is gone
+    tr.update([], 0.6, view=_view(0.0))          # missed again
+    objs = {o["id"]: o for o in tr.objects(1.0)}   # past expiry_s and missed twice: the swab is gone
     assert set(objs) == {b}
     assert {o["id"] for o in tr.objects(4.9)} == {b}
     assert tr.objects(5.1) == []                   # out_of_view_expiry_s

@@ -90,7 +90,8 @@ class PerceptionService:
         self.tracker = Tracker(s.match_radius_m, s.track_expiry_s, s.min_hits,
                                lambda: make_filter(s.filter, s.alpha, s.one_euro_min_cutoff_hz, s.one_euro_beta,
                                                    s.one_euro_d_cutoff_hz),
-                               stale_s=s.stale_s, out_of_view_expiry_s=s.out_of_view_expiry_s)
+                               stale_s=s.stale_s, out_of_view_expiry_s=s.out_of_view_expiry_s,
+                               expiry_misses=s.track_expiry_misses)
         self.centering = CenteringParams.from_settings(s)
         self._state = "idle"
         self._reason: str | None = None

@@ -7,10 +7,14 @@ a fresh id; ids are never reused.
 
 Visibility: each frame may come with its ``View`` (camera pose, intrinsics, depth range).
 A track the frame's camera could see (its position projects inside the image, within the
-depth range) but that no detection matched is ``visible`` and counts towards ``expiry_s``;
-a track outside the view (the camera moved away) is not ``visible`` and stays until
-``out_of_view_expiry_s``, so that a client can fade it instead of dropping it. ``stale``
-marks a track not detected for longer than ``stale_s``. ``objects(now_s)`` gives the twin's
+depth range) but that no detection matched is ``visible`` and *missed*; it leaves once it has
+been undetected for ``expiry_s`` and missed in at least ``expiry_misses`` frames since its
+last detection: absence is what frames showed, not only time passing, so perception that
+runs slowly (a busy host, a host stall) does not empty the twin between two frames that
+both saw the object. A track outside the view (the camera moved away) is not ``visible``
+and stays until ``out_of_view_expiry_s``, so that a client can fade it instead of dropping
+it; that is also every track's limit when no frame comes at all. ``stale`` marks a track
+not detected for longer than ``stale_s``. ``objects(now_s)`` gives the twin's
 ``objects`` entries (docs/protocol.md).
 """
 
@@ -77,14 +81,16 @@ class Track:
     hits: int = 1
     filter: PositionFilter = field(default_factory=PassThrough, repr=False)
     visible: bool = True    # inside the latest frame's view (see the module docstring)
+    misses: int = 0         # frames since the last detection that saw it and did not match it
 
 
 class Tracker:
     def __init__(self, match_radius_m: float = 0.05, expiry_s: float = 1.0, min_hits: int = 1,
                  filter_factory: Callable[[], PositionFilter] = PassThrough, stale_s: float = 0.5,
-                 out_of_view_expiry_s: float = 30.0) -> None:
+                 out_of_view_expiry_s: float = 30.0, expiry_misses: int = 2) -> None:
         self.match_radius_m = float(match_radius_m)
         self.expiry_s = float(expiry_s)
+        self.expiry_misses = int(expiry_misses)
         self.min_hits = int(min_hits)
         self.stale_s = float(stale_s)
         self.out_of_view_expiry_s = max(float(out_of_view_expiry_s), self.expiry_s)
@@ -129,8 +135,10 @@ class Tracker:
             for tid, tr in self._tracks.items():
                 if tid in used_tracks:
                     tr.visible = True
-                elif view is not None:
+                    continue
+                if view is not None:  # a frame without a pose located nothing: no evidence either way
                     tr.visible = view.sees(tr.position_base_m)
+                    tr.misses += tr.visible
             for i, o in enumerate(obs):
                 if assigned[i] is None:
                     assigned[i] = self._start(o)
@@ -147,6 +155,7 @@ class Tracker:
         tr.distance_mask_m = o.distance_mask_m
         tr.last_seen_s = o.t_s
         tr.hits += 1
+        tr.misses = 0
 
     def _start(self, o: Observation) -> int:
         tid = next(self._ids)
@@ -157,10 +166,13 @@ class Tracker:
         return tid
 
     def _expire(self, now_s: float) -> None:
-        def limit(tr: Track) -> float:
-            return self.expiry_s if tr.visible else self.out_of_view_expiry_s
+        def gone(tr: Track) -> bool:
+            undetected_s = now_s - tr.last_seen_s
+            if undetected_s > self.out_of_view_expiry_s:
+                return True
+            return tr.visible and undetected_s > self.expiry_s and tr.misses >= self.expiry_misses
 
-        for tid in [tid for tid, tr in self._tracks.items() if now_s - tr.last_seen_s > limit(tr)]:
+        for tid in [tid for tid, tr in self._tracks.items() if gone(tr)]:
             del self._tracks[tid]
 
     def clear(self) -> None:
