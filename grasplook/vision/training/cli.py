@@ -13,29 +13,18 @@ def add_commands(subparsers) -> None:
                                                "mock-camera frames")
     ds_sub = ds.add_subparsers(dest="dataset_command", metavar="ACTION")
     gen = ds_sub.add_parser("generate", help="generate images and COCO annotations")
-    gen.add_argument("--out", required=True, help="output folder (re-run to resume)")
-    gen.add_argument("--images", type=int, default=8000, help="number of images (default 8000: 6000 train / 2000 test)")
-    gen.add_argument("--seed", type=int, default=0, help="random seed (same seed, same dataset)")
+    _add_dataset_arguments(gen, "images", 8000, "640x480", 0.75,
+                           "number of images (default 8000: 6000 train / 2000 test)")
     gen.add_argument("--cutouts", help="folder of RGBA PNG cut-outs, one subfolder per class name")
     gen.add_argument("--backgrounds", help="folder of background photos (.jpg/.png)")
-    gen.add_argument("--size", default="640x480", help="image size WIDTHxHEIGHT (default 640x480)")
-    gen.add_argument("--train-fraction", type=float, default=0.75, help="share of images in train (default 0.75)")
     gen.add_argument("--cutouts-per-class", type=int, default=30, help="procedural cut-outs per class (default 30)")
-    gen.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
-    gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=_dataset_generate)
     sc = ds_sub.add_parser("scene", help="mock-camera frames of the lab scene with their ground truth",
                            description="Frames the mock camera renders of the lab scene (scene seeds 1000 and up, "
                                        "cameras around the arm's home view), as COCO instances in the layout of "
                                        "`dataset generate`; train on both with --data A --data B.")
-    sc.add_argument("--out", required=True, help="output folder (re-run to resume)")
-    sc.add_argument("--images", type=int, default=2000, help="number of frames (default 2000)")
-    sc.add_argument("--seed", type=int, default=0, help="random seed (same seed, same frames)")
-    sc.add_argument("--size", default="848x480", help="frame size WIDTHxHEIGHT (default 848x480, the camera's)")
-    sc.add_argument("--train-fraction", type=float, default=1.0, help="share of frames in train (default 1.0)")
+    _add_dataset_arguments(sc, "frames", 2000, "848x480", 1.0, "number of frames (default 2000)")
     sc.add_argument("--frames-per-scene", type=int, default=4, help="frames of each scene layout (default 4)")
-    sc.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
-    sc.add_argument("--quiet", action="store_true", help="no progress bar")
     sc.set_defaults(func=_dataset_scene)
     ds.set_defaults(func=lambda args: (ds.print_help(), 2)[1])
 
@@ -68,6 +57,17 @@ def add_commands(subparsers) -> None:
     ex.add_argument("--score-threshold", type=float, default=0.5,
                     help="suggested detection threshold stored in the file")
     ex.set_defaults(func=_export)
+
+
+def _add_dataset_arguments(p, unit: str, images: int, size: str, train_fraction: float, images_help: str) -> None:
+    p.add_argument("--out", required=True, help="output folder (re-run to resume)")
+    p.add_argument("--images", type=int, default=images, help=images_help)
+    p.add_argument("--seed", type=int, default=0, help=f"random seed (same seed, same {unit})")
+    p.add_argument("--size", default=size, help=f"{unit[:-1]} size WIDTHxHEIGHT (default {size})")
+    p.add_argument("--train-fraction", type=float, default=train_fraction,
+                   help=f"share of {unit} in train (default {train_fraction})")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _parse_size(text: str) -> tuple[int, int]:
