@@ -65,11 +65,16 @@ def test_scenes_are_new_layouts_never_the_demo_or_benchmark_seeds():
     assert not np.array_equal(a1, a2)
 
 
-def test_workers_do_not_change_the_frames(scene_dir, tmp_path):
+def test_workers_and_resume_do_not_change_the_frames(scene_dir, tmp_path):
     generate(tmp_path, PARAMS, workers=2, progress=False)
     for i in range(PARAMS.images):
         name = f"parts/{i:06d}.json"
         assert json.loads((tmp_path / name).read_text()) == json.loads((scene_dir / name).read_text())
+    # an interrupted run that left only frame 3 (the second of its scene) to do
+    (tmp_path / "parts" / "000003.json").unlink()
+    (tmp_path / "train" / "000003.jpg").unlink()
+    assert generate(tmp_path, PARAMS, workers=1, progress=False)["generated"] == 1
+    assert (tmp_path / "train" / "000003.jpg").read_bytes() == (scene_dir / "train" / "000003.jpg").read_bytes()
 
 
 def test_cli_scene_then_train_on_composites_and_frames(scene_dir, tmp_path):

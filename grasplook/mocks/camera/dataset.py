@@ -13,7 +13,8 @@ its centre and spread jittered) and a camera at the home position moved by up to
 ``CAMERA_OFFSET_M`` per axis, looking at the scene centre moved by up to ``TARGET_OFFSET_M``:
 the views of `make demo`'s survey motion and around them. An instance is every object with
 at least ``MIN_AREA_PX`` visible pixels (occluded and border-cut ones included, as COCO
-annotates them). Deterministic for (seed, i), whatever the number of workers.
+annotates them). Deterministic for (seed, i), whatever the number of workers or the images
+an interrupted run left to do.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class SceneFrameParams:
 
     def render(self, index: int, state) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]:
         renderer = _renderer_for(self, self.scene_seed(index))
+        renderer.reseed([self.seed, index, 1])  # the frame's noise, whichever frames this worker drew before
         rng = np.random.default_rng([self.seed, index])
         colour, _depth, gt = renderer.render(camera_pose(rng))
         instances = []

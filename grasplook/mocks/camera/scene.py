@@ -147,6 +147,11 @@ class SceneRenderer:
         self._bg_key: bytes | None = None
         self._bg: tuple[np.ndarray, np.ndarray] | None = None
 
+    def reseed(self, seed) -> None:
+        """Draw the next frames' sensor noise from *seed* (``numpy.random.default_rng``'s), so that
+        a frame need not depend on the ones rendered before it (``dataset scene``)."""
+        self._rng = np.random.default_rng(seed)
+
     def render(self, cam2base: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[GroundTruthObject, ...]]:
         """-> colour (H, W, 3) uint8 RGB, depth (H, W) uint16, ground truth."""
         colour, depth_m, labels, gt = self._render_colour(cam2base)
