@@ -72,16 +72,23 @@ schema: $(STAMP)
 # Rebuild the shipped CPU detector (docs/vision-training.md, "Reproducing the shipped model"):
 # stage 1 is the cpu-base model (8000 images seed 0, 750 iterations from scratch, ~45 min),
 # skipped when MODEL_BASE names an existing weights file; stage 2 fine-tunes it with the cpu
-# preset for MODEL_ITERATIONS (3500 images seed 1; 1200 iterations, ~45 min on a 2-core
-# machine, logging the held-out curve on 60 images of seed 8 every 300); then export and
-# evaluate on a test set with a seed neither stage used (seed 7).
+# preset for MODEL_ITERATIONS (3500 images seed 1; 1200 iterations, ~45-90 min on a 2-core
+# machine); stage 3 fine-tunes that on composites and mock-camera frames together (6000
+# images seed 2 + 2000 frames of `dataset scene`; MODEL_MIX_ITERATIONS, inputs up to 456 px
+# wide; ~2 h here); both log the held-out curve on 60 images of seed 8 every 300 iterations.
+# Then export and evaluate on a test set with a seed no stage used (seed 7).
 MODEL_BASE ?= runs/cpu-base/model.pt
 MODEL_DATA ?= runs/synth-s1
 MODEL_RUN ?= runs/cpu
+MODEL_ITERATIONS ?= 1200
+MODEL_MIX_DATA ?= runs/synth-s2
+MODEL_SCENE ?= runs/scene-s0
+MODEL_MIX_RUN ?= runs/cpu-mix
+MODEL_MIX_ITERATIONS ?= 1500
 MODEL_TEST ?= runs/synth-test-s7
 MODEL_CURVE ?= runs/heldout-s8
-MODEL_ITERATIONS ?= 1200
 MODEL_OUT ?= grasplook/data/models/cpu_mobilenet.pt
+CURVE = --eval-data $(MODEL_CURVE) --eval-every 300 --eval-images 60
 runs/cpu-base/model.pt: | $(STAMP)
 	nice -n 15 $(PY) -m grasplook dataset generate --out runs/synth8k --images 8000 --seed 0
 	nice -n 15 $(PY) -m grasplook train --data runs/synth8k --out runs/cpu-base --preset cpu-base --threads 1
@@ -90,10 +97,14 @@ model: $(STAMP) $(MODEL_BASE)
 	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_DATA) --images 3500 --seed 1 --train-fraction 1.0 --workers 2
 	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_CURVE) --images 60 --seed 8 --train-fraction 0 --workers 2
 	nice -n 15 $(PY) -m grasplook train --data $(MODEL_DATA) --out $(MODEL_RUN) --preset cpu --iterations $(MODEL_ITERATIONS) \
-	  --init-weights $(MODEL_BASE) --threads 2 --eval-data $(MODEL_CURVE) --eval-every 300 --eval-images 60
-	$(PY) -m grasplook export --checkpoint $(MODEL_RUN)/checkpoint.pt --out $(MODEL_OUT) --score-threshold 0.5
+	  --init-weights $(MODEL_BASE) --threads 2 $(CURVE)
+	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_MIX_DATA) --images 6000 --seed 2 --train-fraction 1.0 --workers 2
+	nice -n 15 $(PY) -m grasplook dataset scene --out $(MODEL_SCENE) --images 2000 --seed 0 --workers 2
+	nice -n 15 $(PY) -m grasplook train --data $(MODEL_MIX_DATA) --data $(MODEL_SCENE) --out $(MODEL_MIX_RUN) --preset cpu \
+	  --iterations $(MODEL_MIX_ITERATIONS) --set max_size=456 --init-weights $(MODEL_RUN)/model.pt --threads 2 $(CURVE)
+	$(PY) -m grasplook export --checkpoint $(MODEL_MIX_RUN)/checkpoint.pt --out $(MODEL_OUT) --score-threshold 0.5
 	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_TEST) --images 1000 --seed 7 --train-fraction 0 --workers 2
-	$(PY) -m grasplook evaluate --data $(MODEL_TEST) --weights $(MODEL_OUT) --out $(MODEL_RUN)/eval --threads 2
+	$(PY) -m grasplook evaluate --data $(MODEL_TEST) --weights $(MODEL_OUT) --out $(MODEL_MIX_RUN)/eval --threads 2
 
 # The paper's recipe on one CUDA GPU (ResNet-101-FPN, lr 0.002, batch 4, float16 autocast):
 # 8000 images on every core, then training bounded to GPU_MINUTES (the full 10k iterations
