@@ -38,8 +38,8 @@ def test_demo_lists_labelled_instruments_within_10_s_and_keeps_them(browser, scr
     # "Within 10 s" is 10 s that the daemon ran (the time it counted in host stalls is nobody's,
     # make test-stalls) in which perception saw the frames its rate gives in 10 s: a shared
     # host that runs the detector slower than [perception] max_rate_hz stretches the window
-    # (the message says how slow). Perception that gives no frames fails; a detector that sees
-    # them and lists nothing is issue 25's known gap, an expected failure until its model ships.
+    # (the message says how slow). Perception that gives no frames fails, and so does a
+    # detector that sees them and lists nothing.
     frames_in_10_s = int(10 * load_settings(ROOT / "config.toml").perception.max_rate_hz)
     first = health(daemon)
     ready_s = time.monotonic()
@@ -66,11 +66,8 @@ def test_demo_lists_labelled_instruments_within_10_s_and_keeps_them(browser, scr
         while labels is None:
             ran_s, frames, perception = window()
             if ran_s >= 10.0 and frames >= frames_in_10_s:
-                # Known gap (issue 25): the shipped detector is weak (mask AP50 ~44,
-                # docs/vision-training.md); whether it finds one instrument in the frames of the
-                # first 10 s is luck. Perception running (the frames) is not: that fails below.
-                pytest.xfail(f"no instrument listed within 10 s of the daemon being ready ({ran_s:.1f} s run, "
-                             f"{frames} perception frames, inference {perception['inference_ms']} ms)")
+                raise AssertionError(f"no instrument listed within 10 s of the daemon being ready ({ran_s:.1f} s "
+                                     f"run, {frames} perception frames, inference {perception['inference_ms']} ms)")
             if time.monotonic() - ready_s > 60:
                 raise AssertionError(f"perception gave {frames} frames in {ran_s:.0f} s (of the {frames_in_10_s} "
                                      f"10 s at max_rate_hz give): {perception}")
@@ -80,21 +77,25 @@ def test_demo_lists_labelled_instruments_within_10_s_and_keeps_them(browser, scr
                 pass
         assert all(label.split()[0] in CLASS_NAMES for label in labels), labels
         screenshot("demo-objects")
-        # while the operator moves the arm the list keeps instruments (tracks live on out of view)
+        # while the operator moves the arm the list keeps instruments (tracks live on out of view):
+        # once the arm has left where it was, 20 samples over 5 s, at least 14 with instruments
+        # listed and a marker drawn. The arm moves once the operator's engage is accepted; a
+        # host stall that disengages it leaves it still until the survey's next pass (14 s)
+        # presses again, so that wait is bounded at two passes and is not the detector's.
         q0 = browser.execute_script("return window.grasplookViewer.twin.state.robot.q")
-        counts, markers, moved = [], [], False
+        try:
+            wait_for(browser, "window.grasplookViewer.twin.state.robot.q.some("
+                              f"(v, i) => Math.abs(v - {q0}[i]) > 1e-3)", 30)
+        except AssertionError:
+            pytest.xfail(f"the arm did not move in 30 s (the operator not engaged): {str(health(daemon))[:600]}")
+        counts, markers = [], []
         for _ in range(20):
             time.sleep(0.25)
             counts.append(len(browser.execute_script(f"return {LABELS}")))
             markers.append(browser.execute_script("return window.grasplookViewer.scene.objects.size"))
-            q = browser.execute_script("return window.grasplookViewer.twin.state.robot.q")
-            moved = moved or any(abs(a - b) > 1e-3 for a, b in zip(q, q0))
         listed = sum(c > 0 for c in counts)
-        if not moved or listed < 14 or max(markers) < 1:
-            # Known gap (issue 25), as above: its tracks flicker out; and the arm moves only once
-            # the operator's engage is accepted.
-            pytest.xfail(f"while moving (moved={moved}): listed in {listed} of 20 samples {counts}, "
-                         f"markers {markers}")
+        assert listed >= 14 and max(markers) >= 1, (f"while the arm moved: listed in {listed} of 20 samples "
+                                                    f"{counts}, markers {markers}")
     finally:
         operator.terminate()
         operator.wait(5)
