@@ -75,7 +75,7 @@ schema: $(STAMP)
 # preset for MODEL_ITERATIONS (3500 images seed 1; 1200 iterations, ~45-90 min on a 2-core
 # machine); stage 3 fine-tunes that on composites and mock-camera frames together (6000
 # images seed 2 + 2000 frames of `dataset scene`; MODEL_MIX_ITERATIONS, inputs up to 456 px
-# wide; ~2 h here); both log the held-out curve on 60 images of seed 8 every 300 iterations.
+# wide; ~95 min here); both log the held-out curve on 60 images of seed 8 every 300 iterations.
 # Then export and evaluate on a test set with a seed no stage used (seed 7).
 MODEL_BASE ?= runs/cpu-base/model.pt
 MODEL_DATA ?= runs/synth-s1
@@ -84,7 +84,7 @@ MODEL_ITERATIONS ?= 1200
 MODEL_MIX_DATA ?= runs/synth-s2
 MODEL_SCENE ?= runs/scene-s0
 MODEL_MIX_RUN ?= runs/cpu-mix
-MODEL_MIX_ITERATIONS ?= 1500
+MODEL_MIX_ITERATIONS ?= 1200
 MODEL_TEST ?= runs/synth-test-s7
 MODEL_CURVE ?= runs/heldout-s8
 MODEL_OUT ?= grasplook/data/models/cpu_mobilenet.pt
