@@ -27,7 +27,6 @@ import numpy as np
 SCENE_SEED_BASE = 1_000
 CAMERA_OFFSET_M = (0.15, 0.12, 0.10)   # x, y, z half-ranges around the home camera position
 TARGET_OFFSET_M = (0.15, 0.08, 0.05)   # around the scene centre the home camera looks at
-HOME_TARGET_BASE_M = (0.0, -0.65, 0.10)
 MIN_AREA_PX = 20
 
 
@@ -73,7 +72,7 @@ class SceneFrameParams:
 
 def camera_pose(rng: np.random.Generator) -> np.ndarray:
     """A ``cam2base`` around the home view (position and target jittered uniformly)."""
-    from grasplook.mocks.camera.scene import HOME_CAM2BASE, look_at
+    from grasplook.mocks.camera.scene import HOME_CAM2BASE, HOME_TARGET_BASE_M, look_at
 
     position = HOME_CAM2BASE[:3, 3] + rng.uniform(-1.0, 1.0, 3) * np.asarray(CAMERA_OFFSET_M)
     target = np.asarray(HOME_TARGET_BASE_M) + rng.uniform(-1.0, 1.0, 3) * np.asarray(TARGET_OFFSET_M)

@@ -56,7 +56,8 @@ def look_at(camera_base_m, target_base_m) -> np.ndarray:
 #: show them, the tallest (26 cm) still inside the image. The tool (along the camera's axis)
 #: is then at (0.138, -0.339, 0.217), where the fixed-orientation IK reaches 10 cm in every
 #: direction (tests/kinematics/test_mock_start_pose.py).
-HOME_CAM2BASE = look_at((0.20, -0.20, 0.16), (0.0, -0.65, 0.10))
+HOME_TARGET_BASE_M = (0.0, -0.65, 0.10)
+HOME_CAM2BASE = look_at((0.20, -0.20, 0.16), HOME_TARGET_BASE_M)
 
 
 @dataclass
