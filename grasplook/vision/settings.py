@@ -46,6 +46,8 @@ class PerceptionSettings(BaseModel):
     min_size: int | None = Field(None, ge=64, description="model input short side, px (None = from the weights file; 480 keeps 848x480 native)")
     max_size: int | None = Field(None, ge=64, description="model input long side limit, px (None = from the weights file)")
     score_threshold: float | None = Field(None, ge=0.0, le=1.0, description="drop detections below this score (None = from the weights file)")
+    mask_threshold: float | None = Field(
+        None, gt=0.0, lt=1.0, description="mask probability above which a pixel is the instance's (None = from the weights file; 0.5 where it names none)")
     detections_per_image: int = Field(20, ge=1, description="at most this many detections per frame (the mask head cost grows with it)")
     rpn_post_nms_top_n: int = Field(300, ge=10, description="region proposals kept per frame at test time (torchvision default 1000)")
     max_rate_hz: float = Field(3.0, gt=0.0, description="process at most this many frames per second (3: above the 2 Hz that stale_s = 0.5 s needs, with margin)")

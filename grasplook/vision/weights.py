@@ -9,6 +9,7 @@ The weights file is a plain dict that ``torch.load(path, weights_only=True)`` re
      "num_classes": 9,                      # background included
      "min_size": 256, "max_size": 342,      # the model's internal resize
      "score_threshold": 0.5,                # suggested for detections shown to users
+     "mask_threshold": 0.5,                 # mask probability -> instance pixel (absent in older files: 0.5)
      "model_kwargs": {...},                 # everything models.build_model needs
      "dtype": "float16",                    # of the floating tensors in model_state
      "model_state": {name: tensor},         # MaskRCNN state_dict
@@ -28,10 +29,12 @@ from grasplook.vision.errors import WeightsError
 
 FORMAT = "grasplook-maskrcnn-1"
 DEFAULT_SCORE_THRESHOLD = 0.5
+DEFAULT_MASK_THRESHOLD = 0.5
 
 
 def export_checkpoint(checkpoint_path, out_path, *, half: bool = True,
-                      score_threshold: float = DEFAULT_SCORE_THRESHOLD) -> dict:
+                      score_threshold: float = DEFAULT_SCORE_THRESHOLD,
+                      mask_threshold: float = DEFAULT_MASK_THRESHOLD) -> dict:
     """Write the inference weights of a training checkpoint; returns the written dict."""
     from grasplook.vision.training.presets import TrainConfig
 
@@ -47,7 +50,8 @@ def export_checkpoint(checkpoint_path, out_path, *, half: bool = True,
         "format": FORMAT, "arch": cfg.arch, "preset": cfg.preset,
         "class_names": list(ckpt["class_names"]), "num_classes": len(ckpt["class_names"]) + 1,
         "min_size": cfg.min_size, "max_size": cfg.max_size, "score_threshold": float(score_threshold),
-        "model_kwargs": kwargs, "dtype": "float16" if half else "float32", "model_state": state,
+        "mask_threshold": float(mask_threshold), "model_kwargs": kwargs,
+        "dtype": "float16" if half else "float32", "model_state": state,
         "trained": {"iterations": int(ckpt["iteration"]), "config": ckpt["config"],
                     "dataset": ckpt.get("dataset"), "train_images": ckpt.get("train_images")},
     }

@@ -150,3 +150,55 @@ def test_coverage_big_mask_over_thin_object_is_a_tp_only_by_coverage(coco_gt):
     c = r["per_class"]["cell_scraper"]
     assert (c["TP"], c["FP"], c["FN"]) == (1, 1, 1)           # IoU 0.15: a miss plus an FP
     assert c["coverage"] == {"TP": 2, "FP": 0, "FN": 0}        # it covers the whole object
+
+
+def test_soft_masks_become_pixels_above_the_mask_threshold(coco_gt):
+    """A soft mask of 0.45 on exactly the object: no pixel at 0.5, the object itself at 0.4."""
+    preds = {i: _pred([(c, rect, 0.9) for c, rect in objs]) for i, objs in GT.items()}
+    for p in preds.values():
+        p["masks"] = p["masks"].astype(np.float32) * 0.45
+    ap = {}
+    for t in (0.5, 0.4):
+        ev = CocoEvaluator(coco_gt, score_threshold=0.5, mask_threshold=t)
+        ev.update(preds)
+        ev.accumulate()
+        r = ev.summarize()
+        assert r["mask_threshold"] == t and r["overall"]["bbox"]["AP50"] == 100.0
+        ap[t] = r["overall"]["segm"]["AP50"]
+    assert ap == {0.5: 0.0, 0.4: 100.0}
+
+
+def test_evaluate_model_sweeps_mask_thresholds_in_one_pass(coco_gt):
+    torch = pytest.importorskip("torch")
+    from grasplook.vision.training.evaluate import evaluate_model, sweep_markdown
+
+    class Fixed(torch.nn.Module):  # the soft masks above, one image after the other
+        def __init__(self):
+            super().__init__()
+            self.calls = 0
+
+        def forward(self, images):
+            p = _pred([(c, rect, 0.9) for c, rect in GT[1 + self.calls]])
+            self.calls += 1
+            masks = torch.from_numpy(p["masks"]).float()[:, None] * 0.45
+            return [{"boxes": torch.from_numpy(p["boxes"]), "scores": torch.from_numpy(p["scores"]).float(),
+                     "labels": torch.from_numpy(p["labels"]), "masks": masks}]
+
+    class Images:
+        coco, ids = coco_gt, sorted(GT)
+
+        def __len__(self):
+            return len(self.ids)
+
+        def load_image(self, image_id):
+            return np.zeros((H, W, 3), np.uint8)
+
+    model = Fixed()
+    r = evaluate_model(model, Images(), mask_threshold=0.5, mask_sweep=(0.6, 0.4), progress=False)
+    assert model.calls == 2  # one inference pass for all thresholds
+    assert r["overall"]["segm"]["AP50"] == 0.0
+    assert list(r["mask_threshold_sweep"]) == [0.4, 0.6]
+    assert r["mask_threshold_sweep"][0.4]["segm"]["AP50"] == 100.0
+    assert r["mask_threshold_sweep"][0.4]["per_class_AP50"]["cell_scraper"] == 100.0
+    assert r["mask_threshold_sweep"][0.6]["segm"]["AP50"] == 0.0
+    assert "| 0.4 | 100.0 | 100.0 |" in sweep_markdown(r)

@@ -60,6 +60,23 @@ def test_score_threshold_from_settings_and_file(weights):
     assert det.score_threshold == 0.5  # from the weights file
 
 
+def test_mask_threshold_from_the_file_unless_configured(weights, tmp_path):
+    from grasplook.vision.weights import export_checkpoint
+
+    low = tmp_path / "low.pt"
+    export_checkpoint(weights.parent / "ckpt.pt", low, mask_threshold=0.05)
+    assert MaskRCNNDetector(str(weights), min_size=64, max_size=96).mask_threshold == 0.5  # the default
+    pixels = {}
+    for name, settings in (("file 0.05", PerceptionSettings(weights=str(low))),
+                           ("configured 0.95", PerceptionSettings(weights=str(low), mask_threshold=0.95))):
+        det = MaskRCNNDetector.from_settings(settings.model_copy(update={
+            "min_size": 64, "max_size": 96, "score_threshold": 0.0, "detections_per_image": 5}))
+        dets = det.detect(frame())
+        assert dets, "the untrained tiny model still proposes boxes at score 0"
+        pixels[name] = sum(int(d.mask_roi.sum()) for d in dets)
+    assert pixels["file 0.05"] > pixels["configured 0.95"]
+
+
 def test_bad_weights_file(tmp_path):
     p = tmp_path / "bad.pt"
     p.write_bytes(b"not a torch file")

@@ -2,6 +2,7 @@
 
 import argparse
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -98,6 +99,7 @@ def test_cli_train_export_and_inference_weights(data_dir, tmp_path):
     assert doc["format"] == "grasplook-maskrcnn-1" and doc["arch"] == "mobilenet_v3_fpn"
     assert doc["class_names"][0] == "cell_scraper" and doc["num_classes"] == 9
     assert doc["min_size"] == 64 and doc["score_threshold"] == 0.5 and doc["dtype"] == "float16"
+    assert doc["mask_threshold"] == 0.5
     from grasplook.vision.weights import load_inference_model
 
     model, meta = load_inference_model(w, box_score_thresh=0.0)
@@ -113,6 +115,16 @@ def test_cli_train_export_and_inference_weights(data_dir, tmp_path):
     # a training checkpoint is accepted too
     assert _cli(["evaluate", "--data", str(data_dir), "--weights", str(run / "checkpoint.pt"),
                  "--max-images", "1", "--quiet"]) == 0
+    # the stored mask threshold is the one evaluate uses; a sweep scores others from the same pass
+    w4 = tmp_path / "w4.pt"
+    assert _cli(["export", "--checkpoint", str(run / "checkpoint.pt"), "--out", str(w4),
+                 "--mask-threshold", "0.4"]) == 0
+    assert torch.load(str(w4), weights_only=True)["mask_threshold"] == 0.4
+    assert _cli(["evaluate", "--data", str(data_dir), "--weights", str(w4), "--out", str(ev), "--quiet",
+                 "--max-images", "2", "--mask-sweep", "0.3,0.6"]) == 0
+    metrics = json.loads((ev / "metrics.json").read_text())
+    assert metrics["mask_threshold"] == 0.4 and list(metrics["mask_threshold_sweep"]) == ["0.3", "0.6"]
+    assert "Mask AP at other mask thresholds" in (ev / "table.md").read_text()
 
 
 def test_cli_train_usage_errors(data_dir, tmp_path):
@@ -124,6 +136,12 @@ def test_cli_train_usage_errors(data_dir, tmp_path):
         _cli(["train", "--data", str(data_dir), "--out", str(tmp_path), "--set", "wings=2"])
     with pytest.raises(UsageError, match="--data"):
         _cli(["train", "--data", str(tmp_path / "nope"), "--out", str(tmp_path), "--preset", "tiny"])
+    for flag, value in (("--mask-threshold", "1.0"), ("--mask-sweep", "0.4,0"), ("--mask-sweep", "0.4,x")):
+        with pytest.raises(UsageError, match=flag):
+            _cli(["evaluate", "--data", str(data_dir), "--weights", str(tmp_path / "none.pt"), flag, value])
+    with pytest.raises(UsageError, match="strictly between 0 and 1"):
+        _cli(["export", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "w.pt"),
+              "--mask-threshold", "0"])
     if not torch.cuda.is_available():  # `make model-gpu` on a machine without CUDA: a clear error
         with pytest.raises(UsageError, match="no CUDA device"):
             _cli(["train", "--data", str(data_dir), "--out", str(tmp_path / "gpu"), "--preset", "tiny",

@@ -75,7 +75,7 @@ class MaskRCNNDetector:
     def __init__(self, weights_path: str, device: str = "cpu", min_size: int | None = None,
                  max_size: int | None = None, score_threshold: float | None = None,
                  detections_per_image: int = 20, rpn_post_nms_top_n: int | None = 300,
-                 torch_threads: int = 1, mask_threshold: float = 0.5) -> None:
+                 torch_threads: int = 1, mask_threshold: float | None = None) -> None:
         import torch
 
         from grasplook.vision.weights import load_inference_model, read_weights
@@ -99,15 +99,17 @@ class MaskRCNNDetector:
         self.model, self.meta = load_inference_model(weights_path, device=device, **overrides)
         self.class_names: list[str] = list(self.meta["class_names"])
         self.arch = self.meta["arch"]
-        self.mask_threshold = mask_threshold
+        self.mask_threshold = float(mask_threshold if mask_threshold is not None
+                                    else self.meta.get("mask_threshold", 0.5))
         self.input_size = (overrides["min_size"], overrides["max_size"])
-        log.info("perception: %s (%s) from %s on %s, input %s, score >= %.2f", self.arch, self.meta.get("preset"),
-                 weights_path, device, self.input_size, self.score_threshold)
+        log.info("perception: %s (%s) from %s on %s, input %s, score >= %.2f, masks > %.2f", self.arch,
+                 self.meta.get("preset"), weights_path, device, self.input_size, self.score_threshold,
+                 self.mask_threshold)
 
     @classmethod
     def from_settings(cls, s) -> "MaskRCNNDetector":
         return cls(s.weights, s.device, s.min_size, s.max_size, s.score_threshold, s.detections_per_image,
-                   s.rpn_post_nms_top_n, s.torch_threads)
+                   s.rpn_post_nms_top_n, s.torch_threads, s.mask_threshold)
 
     def detect(self, frame: RGBDFrame) -> list[Detection]:
         import torch

@@ -41,6 +41,12 @@ def add_commands(subparsers) -> None:
     ev.add_argument("--split", default="test", help="train or test (default test)")
     ev.add_argument("--score-threshold", type=float, default=0.5,
                     help="minimum score of detections counted as TP/FP (default 0.5); AP uses all")
+    ev.add_argument("--mask-threshold", type=float, default=None,
+                    help="mask probability above which a pixel is the instance's "
+                         "(default: the weights file's, 0.5 for a checkpoint)")
+    ev.add_argument("--mask-sweep", metavar="T1,T2,...",
+                    help="also score mask AP at these mask thresholds (same detections), "
+                         "to choose the one export stores")
     ev.add_argument("--max-images", type=int, help="evaluate only the first N images")
     ev.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     ev.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
@@ -56,6 +62,9 @@ def add_commands(subparsers) -> None:
     ex.add_argument("--float32", action="store_true", help="keep float32 tensors (default float16, half the size)")
     ex.add_argument("--score-threshold", type=float, default=0.5,
                     help="suggested detection threshold stored in the file")
+    ex.add_argument("--mask-threshold", type=float, default=0.5,
+                    help="mask probability above which a pixel is the instance's, stored in the file "
+                         "(default 0.5; choose it with `evaluate --mask-sweep` on a held-out set)")
     ex.set_defaults(func=_export)
 
 
@@ -163,10 +172,13 @@ def _export(args: argparse.Namespace) -> int:
     if args.checkpoint is None or args.out is None:
         raise UsageError("export: the model export needs --checkpoint and --out; "
                          "to export sessions as a dataset: grasplook export lerobot SESSION... --out DIR")
+    from grasplook.vision.training.evaluate import parse_mask_thresholds
     from grasplook.vision.weights import export_checkpoint
 
-    doc = export_checkpoint(args.checkpoint, args.out, half=not args.float32, score_threshold=args.score_threshold)
+    (mask_threshold,) = parse_mask_thresholds(str(args.mask_threshold), "--mask-threshold")
+    doc = export_checkpoint(args.checkpoint, args.out, half=not args.float32, score_threshold=args.score_threshold,
+                            mask_threshold=mask_threshold)
     size_mb = Path(args.out).stat().st_size / 1e6
     print(f"{args.out}: {doc['arch']} ({doc['preset']}), {doc['trained']['iterations']} iterations, "
-          f"{size_mb:.1f} MB")
+          f"masks at > {doc['mask_threshold']:g}, {size_mb:.1f} MB")
     return 0

@@ -5,7 +5,7 @@ with ``{image_id: {"boxes": (N,4) x1y1x2y2, "scores": (N,), "labels": (N,) 1-bas
 "masks": (N,H,W) or (N,1,H,W), bool or probabilities}}`` (numpy or torch), then
 ``accumulate()``, then ``summarize()`` -> a results dict::
 
-    {"images": n, "score_threshold": 0.5,
+    {"images": n, "score_threshold": 0.5, "mask_threshold": 0.5,
      "overall": {"segm": {"AP", "AP50", "AP75", "APm"}, "bbox": {...}, "TP", "FP", "FN"},
      "per_class": {class_name: {"segm": {...}, "bbox": {...}, "TP", "FP", "FN", "instances"}}}
 
@@ -15,6 +15,11 @@ pycocotools' own greedy matching (by score): a detection with score >= threshold
 if it is matched to a ground truth, else an FP; a ground truth not matched by any such
 detection is an FN. Beside them, ``"coverage"`` holds the paper's TP/FP/FN (a TP covers
 >= 50 % of its object, see ``coverage.py``). AP itself uses every detection.
+
+Soft masks (probabilities) become instance pixels at ``mask_threshold`` (the weights file's,
+0.5 where it names none). ``evaluate_model(..., mask_sweep=(0.4, 0.5))`` scores mask AP at
+other thresholds from the same inference pass (``"mask_threshold_sweep"``), to choose the
+one ``grasplook export --mask-threshold`` stores, on a held-out set.
 """
 
 from __future__ import annotations
@@ -51,10 +56,12 @@ def _quiet():
 
 
 class CocoEvaluator:
-    def __init__(self, coco_gt, iou_types=("segm", "bbox"), score_threshold: float = 0.5) -> None:
+    def __init__(self, coco_gt, iou_types=("segm", "bbox"), score_threshold: float = 0.5,
+                 mask_threshold: float = 0.5) -> None:
         self.coco_gt = coco_gt
         self.iou_types = tuple(iou_types)
         self.score_threshold = float(score_threshold)
+        self.mask_threshold = float(mask_threshold)
         self.cat_ids = sorted(coco_gt.getCatIds())
         self.class_names = [coco_gt.loadCats(c)[0]["name"] for c in self.cat_ids]
         self.results: list[dict] = []
@@ -74,7 +81,7 @@ class CocoEvaluator:
                 masks = _np(masks)
                 if masks.ndim == 4:
                     masks = masks[:, 0]
-                masks = masks > 0.5 if masks.dtype != bool else masks
+                masks = masks > self.mask_threshold if masks.dtype != bool else masks
             for j in range(len(scores)):
                 x0, y0, x1, y1 = (float(v) for v in boxes[j])
                 r = {"image_id": int(image_id), "category_id": self.cat_ids[labels[j] - 1],
@@ -112,15 +119,13 @@ class CocoEvaluator:
 
     def summarize(self) -> dict:
         out: dict[str, Any] = {"images": len(set(self.img_ids)), "score_threshold": self.score_threshold,
-                               "overall": {}, "per_class": {n: {} for n in self.class_names}}
-        for iou_type, e in self.evals.items():
-            s = e.stats
-            out["overall"][iou_type] = {"AP": _pct(s[0]), "AP50": _pct(s[1]), "AP75": _pct(s[2]), "APm": _pct(s[4])}
-            prec = e.eval["precision"]  # [T, R, K, A, M]
-            for k, name in enumerate(self.class_names):
-                out["per_class"][name][iou_type] = {
-                    "AP": _mean(prec[:, :, k, 0, -1]), "AP50": _mean(prec[0, :, k, 0, -1]),
-                    "AP75": _mean(prec[5, :, k, 0, -1]), "APm": _mean(prec[:, :, k, 2, -1])}
+                               "mask_threshold": self.mask_threshold, "overall": {},
+                               "per_class": {n: {} for n in self.class_names}}
+        for iou_type in self.evals:
+            overall, per_class = self.ap_figures(iou_type)
+            out["overall"][iou_type] = overall
+            for name, figures in per_class.items():
+                out["per_class"][name][iou_type] = figures
         counts = self.object_counts()
         for name in self.class_names:
             out["per_class"][name].update(counts[name])
@@ -135,6 +140,17 @@ class CocoEvaluator:
                 out["per_class"][name]["coverage"] = cov[name]
             out["overall"]["coverage"] = {k: sum(cov[n][k] for n in self.class_names) for k in ("TP", "FP", "FN")}
         return out
+
+    def ap_figures(self, iou_type: str) -> tuple[dict, dict[str, dict]]:
+        """(overall, per class) AP, AP50, AP75, APm in % for an accumulated *iou_type*."""
+        e = self.evals[iou_type]
+        s = e.stats
+        overall = {"AP": _pct(s[0]), "AP50": _pct(s[1]), "AP75": _pct(s[2]), "APm": _pct(s[4])}
+        prec = e.eval["precision"]  # [T, R, K, A, M]
+        per_class = {name: {"AP": _mean(prec[:, :, k, 0, -1]), "AP50": _mean(prec[0, :, k, 0, -1]),
+                            "AP75": _mean(prec[5, :, k, 0, -1]), "APm": _mean(prec[:, :, k, 2, -1])}
+                     for k, name in enumerate(self.class_names)}
+        return overall, per_class
 
     def object_counts(self) -> dict[str, dict[str, int]]:
         """TP/FP/FN per class at IoU >= 0.5 (masks if evaluated, else boxes)."""
@@ -211,13 +227,14 @@ def to_markdown(results: dict) -> str:
     head = ("| Object class | AP | AP50 | AP75 | APm | TP | FP | FN | TP cov | FP cov | FN cov |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|\n")
     body = "".join("| " + " | ".join(_fmt(v) for v in row) + " |\n" for row in table_rows(results))
-    text = (f"Pixel metrics (mask AP, %) and object metrics at score >= {results['score_threshold']}, "
+    text = (f"Pixel metrics (mask AP, %, masks at probability > {results.get('mask_threshold', 0.5):g}) and "
+            f"object metrics at score >= {results['score_threshold']}, "
             f"counts out of {n} images: TP/FP/FN by mask IoU >= 0.5, and TP/FP/FN cov as the paper "
             f"defines them (a TP covers >= 50 % of its object)\n\n" + head + body)
     if "bbox" in results["overall"]:
         b = results["overall"]["bbox"]
         text += ("\nBox AP (all classes): " + ", ".join(f"{k} {_fmt(b[k])}" for k in _METRICS) + "\n")
-    return text
+    return text + sweep_markdown(results)
 
 
 def comparison_markdown(results: dict) -> str:
@@ -272,13 +289,17 @@ def load_any_model(path):
     raise WeightsError(f"{path}: neither an inference weights file nor a training checkpoint")
 
 
-def evaluate_model(model, dataset, *, score_threshold: float = 0.5, max_images: int | None = None,
+def evaluate_model(model, dataset, *, score_threshold: float = 0.5, mask_threshold: float = 0.5,
+                   mask_sweep: tuple[float, ...] = (), max_images: int | None = None,
                    device: str = "cpu", progress: bool = True) -> dict:
-    """Run *model* (eval mode) over a CocoInstances *dataset*; returns ``summarize()``'s dict."""
+    """Run *model* (eval mode) over a CocoInstances *dataset*; returns ``summarize()``'s dict,
+    and, where *mask_sweep* names thresholds to score besides *mask_threshold*,
+    ``"mask_threshold_sweep"``: {threshold: {"segm": overall, "per_class_AP50": {name: AP50}}}."""
     import torch
     from tqdm import tqdm
 
-    ev = CocoEvaluator(dataset.coco, score_threshold=score_threshold)
+    ev = CocoEvaluator(dataset.coco, score_threshold=score_threshold, mask_threshold=mask_threshold)
+    sweep = {float(t): CocoEvaluator(dataset.coco, ("segm",), score_threshold, float(t)) for t in mask_sweep}
     n = len(dataset) if max_images is None else min(max_images, len(dataset))
     model.eval().to(device)
     with torch.inference_mode():
@@ -286,9 +307,35 @@ def evaluate_model(model, dataset, *, score_threshold: float = 0.5, max_images: 
             image_id = dataset.ids[idx]
             img = torch.from_numpy(dataset.load_image(image_id)).permute(2, 0, 1).float().div_(255.0)
             out = model([img.to(device)])[0]
-            ev.update({image_id: {k: v.cpu() for k, v in out.items()}})
+            prediction = {image_id: {k: v.cpu() for k, v in out.items()}}
+            for e in (ev, *sweep.values()):
+                e.update(prediction)
     ev.accumulate()
-    return ev.summarize()
+    results = ev.summarize()
+    if sweep:
+        results["mask_threshold_sweep"] = {}
+        for t, e in sorted(sweep.items()):
+            e.accumulate()
+            overall, per_class = e.ap_figures("segm")
+            results["mask_threshold_sweep"][t] = {
+                "segm": overall, "per_class_AP50": {name: f["AP50"] for name, f in per_class.items()}}
+    return results
+
+
+def sweep_markdown(results: dict) -> str:
+    """Mask AP at each swept mask threshold, one row each ("" when none was swept)."""
+    sweep = results.get("mask_threshold_sweep")
+    if not sweep:
+        return ""
+    names = list(results["per_class"])
+    lines = ["| mask threshold | mask AP | AP50 | AP75 | " + " | ".join(CLASS_TITLES.get(n, n) for n in names) + " |",
+             "|---" * (4 + len(names)) + "|"]
+    for t, r in sweep.items():
+        m = r["segm"]
+        lines.append(f"| {t:g} | {_fmt(m['AP'])} | {_fmt(m['AP50'])} | {_fmt(m['AP75'])} | "
+                     + " | ".join(_fmt(r["per_class_AP50"][n]) for n in names) + " |")
+    return ("\nMask AP at other mask thresholds (same detections; per class: mask AP50)\n\n"
+            + "\n".join(lines) + "\n")
 
 
 def main(args) -> int:
@@ -303,15 +350,20 @@ def main(args) -> int:
         raise UsageError(f"--split: expected train or test, got {args.split!r}")
     if not 0.0 <= args.score_threshold <= 1.0:
         raise UsageError(f"--score-threshold: must be within 0..1, got {args.score_threshold}")
+    sweep = parse_mask_thresholds(args.mask_sweep or "", "--mask-sweep")
+    if args.mask_threshold is not None:
+        parse_mask_thresholds(str(args.mask_threshold), "--mask-threshold")
     torch.set_num_threads(max(1, args.threads))
     model, meta = load_any_model(args.weights)
+    mask_threshold = args.mask_threshold if args.mask_threshold is not None else meta.get("mask_threshold", 0.5)
     dataset = CocoInstances(annotation_file(args.data, args.split), args.data)
     if list(meta.get("class_names", dataset.class_names)) != list(dataset.class_names):
         raise DatasetError(f"{args.data}: classes {list(dataset.class_names)} differ from the weights' "
                            f"{list(meta['class_names'])}")
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
-    results = evaluate_model(model, dataset, score_threshold=args.score_threshold,
-                             max_images=args.max_images, device=device, progress=not args.quiet)
+    results = evaluate_model(model, dataset, score_threshold=args.score_threshold, mask_threshold=mask_threshold,
+                             mask_sweep=sweep, max_images=args.max_images, device=device,
+                             progress=not args.quiet)
     results["weights"] = str(args.weights)
     results["data"] = str(args.data)
     print(to_markdown(results))
@@ -319,6 +371,21 @@ def main(args) -> int:
         write_outputs(results, args.out)
         print(f"wrote {Path(args.out) / 'table.md'}, table.csv, metrics.json, comparison.md")
     return 0
+
+
+def parse_mask_thresholds(text: str, flag: str) -> tuple[float, ...]:
+    """Comma-separated mask thresholds, e.g. ``0.4,0.5`` -> (0.4, 0.5); each strictly between
+    0 and 1 (a UsageError naming *flag* otherwise)."""
+    from grasplook.errors import UsageError
+
+    try:
+        values = tuple(float(t) for t in text.replace(" ", "").split(",") if t)
+    except ValueError:
+        raise UsageError(f"{flag}: expected numbers separated by commas, got {text!r}") from None
+    bad = [v for v in values if not 0.0 < v < 1.0]
+    if bad:
+        raise UsageError(f"{flag}: a mask threshold is a probability strictly between 0 and 1, got {bad[0]:g}")
+    return values
 
 
 assert tuple(PAPER_TABLE_I) == CLASS_NAMES
