@@ -1,6 +1,7 @@
 """A session recorded by `serve --mock` analyses into the paper's tables and figures."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -44,6 +45,18 @@ async def _make_up_after_host_stalls(daemon, twin, haptic, target, delta, tries=
     return handle
 
 
+async def _close_gripper(twin, haptic, handle, timeout_s=6.0):
+    """Close the gripper where the handle is and hold the close, as an operator holds the
+    trigger, until the twin shows the gripper half closed: only then has the session recorded
+    the command (the gripper channel is written as the gripper moves). A host stall during the
+    close disengages the operator, who carries on (re-engages) and keeps holding; bounded."""
+    await haptic.play(lambda u: handle, 0.4, gripper=1.0)
+    deadline = time.monotonic() + timeout_s
+    while twin.state["robot"]["gripper"] < 0.5:
+        assert time.monotonic() < deadline, f"the gripper did not close in {timeout_s} s: {twin.state['robot']}"
+        await haptic.play(lambda u: handle, 0.2, gripper=1.0)
+
+
 async def test_recorded_trial_analyses_into_tables_and_figures(tmp_path):
     daemon = start_daemon(tmp_path)
     try:
@@ -59,7 +72,7 @@ async def test_recorded_trial_analyses_into_tables_and_figures(tmp_path):
             await haptic.play(lambda u: tuple(delta * u), 1.5)
             await haptic.play(lambda u: tuple(delta), 0.8)            # settle on the target
             handle = await _make_up_after_host_stalls(daemon, twin, haptic, target, delta)
-            await haptic.play(lambda u: handle, 0.4, gripper=1.0)     # close: the grasp
+            await _close_gripper(twin, haptic, handle)                 # the grasp
             haptic.close()
             assert (await twin.command("trial_stop", outcome="success"))["type"] == "ack"
         assert daemon.terminate() == 0
