@@ -15,11 +15,13 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
 SHIPPED_WEIGHTS = Path(__file__).resolve().parents[2] / "grasplook" / "data" / "models" / "cpu_mobilenet.pt"
 
 
-async def objects_from(tmp_path, env: dict, timeout_s: float = 40.0) -> tuple[list, dict]:
+async def objects_from(tmp_path, env: dict, timeout_s: float = 40.0, classes: int = 1) -> tuple[list, dict]:
+    """The twin's objects once they hold *classes* distinct classes (bounded), and perception's state."""
     daemon = start_daemon(tmp_path, {"GRASPLOOK_MOCK__CAMERA": "true", **env})
     try:
         async with TwinClient(daemon.twin_url) as twin:
-            state = await twin.wait_for_state(lambda s: len(s["objects"]) > 0, timeout_s=timeout_s)
+            state = await twin.wait_for_state(lambda s: len({o["class"] for o in s["objects"]}) >= classes,
+                                              timeout_s=timeout_s)
         assert daemon.terminate() == 0
         return state["objects"], state["perception"]
     finally:
@@ -40,12 +42,27 @@ async def test_oracle_detector_places_the_mock_scene_in_the_twin(tmp_path):
 
 
 @pytest.mark.skipif(not SHIPPED_WEIGHTS.is_file(), reason=f"{SHIPPED_WEIGHTS} not built (make model)")
-async def test_trained_checkpoint_detects_objects_in_the_mock_scene(tmp_path):
-    # The shipped CPU model is weak (docs/vision-training.md: mask AP50 ≈ 19 on the synthetic test
-    # set); on the mock scene its best scores are ≈ 0.3, so the test lowers the threshold.
+async def test_shipped_model_places_the_mock_scene_in_the_twin(tmp_path):
+    """The shipped detector at score >= 0.5 on the daemon's own mock camera (the default scene,
+    the start pose): most of the eight instruments reach the twin, each near where the scene
+    stands it (its true centre, base frame)."""
+    import numpy as np
+
+    from grasplook.config import load_settings
+    from grasplook.mocks.camera.source import MockCamera
+
+    settings = load_settings(environ={}).camera  # the daemon's scene: the same config, no overrides
+    settings = settings.model_copy(update={"mock": settings.mock.model_copy(update={"render_process": False})})
+    truth = {o.class_name: o.centre_base_m for o in MockCamera.from_settings(settings, lambda t: None).objects}
     objects, perception = await objects_from(tmp_path, {"GRASPLOOK_PERCEPTION__WEIGHTS": str(SHIPPED_WEIGHTS),
-                                                        "GRASPLOOK_PERCEPTION__SCORE_THRESHOLD": "0.2"},
-                                             timeout_s=90.0)
+                                                        "GRASPLOOK_PERCEPTION__SCORE_THRESHOLD": "0.5"},
+                                             timeout_s=90.0, classes=5)
     assert perception["detector"] != "oracle"
-    assert all(o["class"] in CLASS_NAMES and 0.0 < o["score"] <= 1.0 for o in objects)
+    assert all(o["class"] in CLASS_NAMES and 0.5 <= o["score"] <= 1.0 for o in objects)
+    error_m: dict[str, float] = {}
+    for o in objects:  # each class's best-placed object
+        e = float(np.linalg.norm(np.subtract(o["position"], truth[o["class"]])))
+        error_m[o["class"]] = min(e, error_m.get(o["class"], e))
+    placed = {c for c, e in error_m.items() if e < 0.05}
+    assert len(placed) >= 5, f"within 5 cm of the truth: {sorted(placed)}; errors {error_m}"
     assert json.dumps(objects)
