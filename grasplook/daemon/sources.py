@@ -41,20 +41,15 @@ def make_frame_source(camera, pose_at: PoseAt | None, mock: bool = False,
 
 
 SHIPPED_WEIGHTS = Path(__file__).resolve().parents[1] / "data" / "models" / "cpu_mobilenet.pt"
-SHIPPED_SCORE_THRESHOLD = 0.25
 
 
 def perception_and_camera(settings, *, mock: bool):
     """The `[perception]` and `[camera]` the daemon runs with: as configured, except that `--mock`
-    uses the shipped CPU model when no weights are configured and the mock camera for the
-    RealSense (none with `mock.camera = false`)."""
+    uses the shipped CPU model (with the thresholds its file stores) when no weights are
+    configured and the mock camera for the RealSense (none with `mock.camera = false`)."""
     perception, camera = settings.perception, settings.camera
     if mock and not perception.weights and perception.detector == "maskrcnn" and SHIPPED_WEIGHTS.is_file():
-        # A weak model (docs/vision-training.md): its scores on the mock scene stay near 0.3.
-        update: dict[str, str | float] = {"weights": str(SHIPPED_WEIGHTS)}
-        if perception.score_threshold is None:
-            update["score_threshold"] = SHIPPED_SCORE_THRESHOLD
-        perception = perception.model_copy(update=update)
+        perception = perception.model_copy(update={"weights": str(SHIPPED_WEIGHTS)})
     if mock and camera.source == "realsense":
         camera = camera.model_copy(update={"source": "mock"})
     if mock and not settings.mock.camera:

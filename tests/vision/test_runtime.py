@@ -178,3 +178,16 @@ async def test_frames_without_a_pose_are_counted_not_placed():
     finally:
         task.cancel()
         await asyncio.wait({task}, timeout=5.0)  # bounded teardown
+
+
+def test_serve_mock_runs_the_shipped_model_at_the_thresholds_its_file_stores():
+    from grasplook.config import Settings
+    from grasplook.daemon.sources import SHIPPED_WEIGHTS, perception_and_camera
+
+    perception, camera = perception_and_camera(Settings(), mock=True)
+    assert camera.source == "mock"
+    if SHIPPED_WEIGHTS.is_file():
+        assert perception.weights == str(SHIPPED_WEIGHTS)
+        assert perception.score_threshold is None and perception.mask_threshold is None  # the file's
+    own = Settings(perception=PerceptionSettings(weights="mine.pt", score_threshold=0.3))
+    assert perception_and_camera(own, mock=True)[0] == own.perception  # configured weights: untouched
