@@ -115,13 +115,17 @@ async def test_pushing_into_the_floor_feels_the_wall_and_releasing_zeroes_it(dae
     withdraw = [r for r in engaged if 5.0 <= r["t_s"] < 6.5]
     # (Where the replies stop for 40 ms or more, the host stalled us all: for 0.1 s after it the
     # arm catches up on the handle's travel, and the force with it — the following-error pull
-    # while it lags. That is not a step, and not where the force is read as settled.)
-    after_stall = [i for i in range(1, len(withdraw)) if withdraw[i]["t_s"] - withdraw[i - 1]["t_s"] >= 0.04]
-    settled = [r for r in withdraw if not any(0 <= r["t_s"] - withdraw[j]["t_s"] < 0.25 for j in after_stall)]
-    assert settled and settled[-1]["fz_n"] == pytest.approx(0.0, abs=0.05), (settled[-1:], after_stall)
-    smooth = [(a, b) for i, (a, b) in enumerate(zip(withdraw, withdraw[1:]), start=1)
-              if not any(0 <= b["t_s"] - withdraw[j]["t_s"] < 0.1 for j in after_stall)]
-    assert smooth and max(abs(b["fz_n"] - a["fz_n"]) for a, b in smooth) < 0.5
+    # while it lags. That is not a step, and not where the force is read as settled. A stall is
+    # looked for over every engaged reply: one just before the withdrawal starts counts too.)
+    stall_ends_s = [b["t_s"] for a, b in zip(engaged, engaged[1:]) if b["t_s"] - a["t_s"] >= 0.04]
+
+    def after_stall(row, within_s):
+        return any(0 <= row["t_s"] - end_s < within_s for end_s in stall_ends_s)
+
+    settled = [r for r in withdraw if not after_stall(r, 0.25)]
+    assert settled and settled[-1]["fz_n"] == pytest.approx(0.0, abs=0.05), (settled[-1:], stall_ends_s)
+    smooth = [(a, b) for a, b in zip(withdraw, withdraw[1:]) if not after_stall(b, 0.1)]
+    assert smooth and max(abs(b["fz_n"] - a["fz_n"]) for a, b in smooth) < 0.5, stall_ends_s
     # Releasing the dead-man while 2 cm in: the reply to the first released packet is zero.
     first_released = next(i for i, r in enumerate(rows) if i > len(rows) // 2 and not r["engaged"])
     before = rows[first_released - 1]
