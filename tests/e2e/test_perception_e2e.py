@@ -1,10 +1,10 @@
 """`serve --mock` with perception: objects from the mock camera reach the twin."""
 
 import json
-from pathlib import Path
 
 import pytest
 
+from grasplook.daemon.sources import SHIPPED_WEIGHTS
 from grasplook.twin.client import TwinClient
 from grasplook.vision.classes import CLASS_NAMES
 from tests.e2e.daemon import start_daemon
@@ -12,7 +12,6 @@ from tests.e2e.daemon import start_daemon
 # perception loads torch and a model in a child process before the daemon is ready: minutes on a busy host
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
 
-SHIPPED_WEIGHTS = Path(__file__).resolve().parents[2] / "grasplook" / "data" / "models" / "cpu_mobilenet.pt"
 
 
 async def objects_from(tmp_path, env: dict, timeout_s: float = 40.0, classes: int = 1) -> tuple[list, dict]:

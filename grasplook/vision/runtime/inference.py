@@ -78,7 +78,7 @@ class MaskRCNNDetector:
                  torch_threads: int = 1, mask_threshold: float | None = None) -> None:
         import torch
 
-        from grasplook.vision.weights import load_inference_model, read_weights
+        from grasplook.vision.weights import DEFAULT_MASK_THRESHOLD, load_inference_model, read_weights
 
         set_torch_threads(torch_threads)
         meta = {k: v for k, v in read_weights(weights_path).items() if k != "model_state"}
@@ -100,7 +100,7 @@ class MaskRCNNDetector:
         self.class_names: list[str] = list(self.meta["class_names"])
         self.arch = self.meta["arch"]
         self.mask_threshold = float(mask_threshold if mask_threshold is not None
-                                    else self.meta.get("mask_threshold", 0.5))
+                                    else self.meta.get("mask_threshold", DEFAULT_MASK_THRESHOLD))
         self.input_size = (overrides["min_size"], overrides["max_size"])
         log.info("perception: %s (%s) from %s on %s, input %s, score >= %.2f, masks > %.2f", self.arch,
                  self.meta.get("preset"), weights_path, device, self.input_size, self.score_threshold,

@@ -172,10 +172,10 @@ def _export(args: argparse.Namespace) -> int:
     if args.checkpoint is None or args.out is None:
         raise UsageError("export: the model export needs --checkpoint and --out; "
                          "to export sessions as a dataset: grasplook export lerobot SESSION... --out DIR")
-    from grasplook.vision.training.evaluate import parse_mask_thresholds
+    from grasplook.vision.training.evaluate import check_mask_threshold
     from grasplook.vision.weights import export_checkpoint
 
-    (mask_threshold,) = parse_mask_thresholds(str(args.mask_threshold), "--mask-threshold")
+    mask_threshold = check_mask_threshold(args.mask_threshold, "--mask-threshold")
     doc = export_checkpoint(args.checkpoint, args.out, half=not args.float32, score_threshold=args.score_threshold,
                             mask_threshold=mask_threshold)
     size_mb = Path(args.out).stat().st_size / 1e6

@@ -345,6 +345,7 @@ def main(args) -> int:
     from grasplook.vision.errors import DatasetError
     from grasplook.vision.training.dataset import annotation_file
     from grasplook.vision.training.engine import CocoInstances
+    from grasplook.vision.weights import DEFAULT_MASK_THRESHOLD
 
     if args.split not in ("train", "test"):
         raise UsageError(f"--split: expected train or test, got {args.split!r}")
@@ -352,10 +353,11 @@ def main(args) -> int:
         raise UsageError(f"--score-threshold: must be within 0..1, got {args.score_threshold}")
     sweep = parse_mask_thresholds(args.mask_sweep or "", "--mask-sweep")
     if args.mask_threshold is not None:
-        parse_mask_thresholds(str(args.mask_threshold), "--mask-threshold")
+        check_mask_threshold(args.mask_threshold, "--mask-threshold")
     torch.set_num_threads(max(1, args.threads))
     model, meta = load_any_model(args.weights)
-    mask_threshold = args.mask_threshold if args.mask_threshold is not None else meta.get("mask_threshold", 0.5)
+    mask_threshold = (args.mask_threshold if args.mask_threshold is not None
+                      else meta.get("mask_threshold", DEFAULT_MASK_THRESHOLD))
     dataset = CocoInstances(annotation_file(args.data, args.split), args.data)
     if list(meta.get("class_names", dataset.class_names)) != list(dataset.class_names):
         raise DatasetError(f"{args.data}: classes {list(dataset.class_names)} differ from the weights' "
@@ -382,10 +384,16 @@ def parse_mask_thresholds(text: str, flag: str) -> tuple[float, ...]:
         values = tuple(float(t) for t in text.replace(" ", "").split(",") if t)
     except ValueError:
         raise UsageError(f"{flag}: expected numbers separated by commas, got {text!r}") from None
-    bad = [v for v in values if not 0.0 < v < 1.0]
-    if bad:
-        raise UsageError(f"{flag}: a mask threshold is a probability strictly between 0 and 1, got {bad[0]:g}")
-    return values
+    return tuple(check_mask_threshold(v, flag) for v in values)
+
+
+def check_mask_threshold(value: float, flag: str) -> float:
+    """*value* if it is a probability strictly between 0 and 1 (a UsageError naming *flag* otherwise)."""
+    from grasplook.errors import UsageError
+
+    if not 0.0 < value < 1.0:
+        raise UsageError(f"{flag}: a mask threshold is a probability strictly between 0 and 1, got {value:g}")
+    return float(value)
 
 
 assert tuple(PAPER_TABLE_I) == CLASS_NAMES
