@@ -113,26 +113,25 @@ async def test_pushing_into_the_floor_feels_the_wall_and_releasing_zeroes_it(dae
     assert carried, twin[:3]
     # Withdrawing back inside: the force falls to zero without a step.
     withdraw = [r for r in engaged if 5.0 <= r["t_s"] < 6.5]
-    # (Where the replies stop for 40 ms or more, the host stalled us all: for 0.1 s after it the
-    # arm catches up on the handle's travel, and the force with it — the following-error pull
-    # while it lags. That is not a step, and not where the force is read as settled. A stall is
+    # (Where the replies stop for 40 ms or more, the host stalled us all: after it the arm catches
+    # up on the handle's travel at its speed limit, and the force with it — the following-error
+    # pull while it lags (measured: 1.3 N decaying to zero 0.4 s after a 183 ms stall). The first
+    # 0.1 s of that is not a step; none of it is where the force is read as settled. A stall is
     # looked for over every engaged reply: one just before the withdrawal starts counts too.)
     stalls = [(b["t_s"], b["t_s"] - a["t_s"]) for a, b in zip(engaged, engaged[1:]) if b["t_s"] - a["t_s"] >= 0.04]
 
-    def after_stall(row, within_s):
-        return any(0 <= row["t_s"] - end_s < within_s for end_s, _ in stalls)
+    def after_stall(row, within_s, per_stall_s=0.0):
+        """Within `within_s` + `per_stall_s` x the stall's length of a stall's end."""
+        return any(0 <= row["t_s"] - end_s < within_s + per_stall_s * gap_s for end_s, gap_s in stalls)
 
     # Settled: once the handle has been back inside for 0.3 s (the following spring's 0.2 s fade
-    # and the arm's lag), until the second push takes it out again, the force is zero. After a
-    # stall the arm catches up on the handle's travel at its speed limit and the following
-    # spring pulls meanwhile (measured: 1.3 N decaying to zero 0.4 s after a 183 ms stall), so
-    # replies within 0.2 s + twice the stall's length of its end are not read as settled. Read
-    # over that whole stretch (about 1.5 s), so that a stalling host still leaves replies to read.
+    # and the arm's lag), until the second push takes it out again, the force is zero, except
+    # within 0.2 s + twice a stall's length of its end (the catch-up above). Read over that whole
+    # stretch (about 1.5 s), so that a stalling host still leaves replies to read.
     inside = [r for r in engaged if 5.0 <= r["t_s"] < 8.0 and past(r) == 0.0]
     assert inside, "the handle never came back inside"
     assert min(abs(r["fz_n"]) for r in inside) <= 0.05, "the force never fell to zero inside"
-    settled = [r for r in inside if r["t_s"] >= inside[0]["t_s"] + 0.3
-               and not any(0 <= r["t_s"] - end_s < 0.2 + 2 * gap_s for end_s, gap_s in stalls)]
+    settled = [r for r in inside if r["t_s"] >= inside[0]["t_s"] + 0.3 and not after_stall(r, 0.2, per_stall_s=2.0)]
     assert all(abs(r["fz_n"]) <= 0.05 for r in settled), (max(settled, key=lambda r: abs(r["fz_n"])), stalls)
     smooth = [(a, b) for a, b in zip(withdraw, withdraw[1:]) if not after_stall(b, 0.1)]
     assert smooth and max(abs(b["fz_n"] - a["fz_n"]) for a, b in smooth) < 0.5, stalls
