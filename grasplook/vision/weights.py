@@ -107,7 +107,11 @@ def load_inference_model(path, device: str = "cpu", **overrides):
 
 
 def load_weights_into(model, path) -> None:
-    """Load a weights file's or a checkpoint's model state into *model* (for fine-tuning)."""
+    """Load a weights file's or a checkpoint's model state into *model* (for fine-tuning).
+
+    A model trained without the stride-4 mask level (``models.MaskLevelFPN``) loads into
+    one with it: the level starts as P3 upsampled.
+    """
     from grasplook.vision.models import load_state
 
     doc = _load(path)
@@ -115,6 +119,6 @@ def load_weights_into(model, path) -> None:
     if state is None:
         raise WeightsError(f"{path}: neither model_state nor model in it")
     try:
-        load_state(model, state)
+        load_state(model, state, allow_new_mask_level=True)
     except RuntimeError as exc:
         raise WeightsError(f"{path}: does not fit this model ({str(exc).splitlines()[0]})") from None

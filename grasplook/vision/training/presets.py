@@ -46,6 +46,7 @@ class TrainConfig:
     mask_head_dim: int = 128
     anchor_sizes: tuple[int, ...] = (16, 32, 64, 128, 256)
     aspect_ratios: tuple[float, ...] = (0.33, 1.0, 3.0)
+    mask_fine_level: bool = False              # mobilenet: masks pooled from an added stride-4 level
     rpn_pre_nms_top_n_train: int = 600
     rpn_post_nms_top_n_train: int = 300
     rpn_pre_nms_top_n_test: int = 300
@@ -75,6 +76,7 @@ class TrainConfig:
             "pretrained_backbone": self.pretrained_backbone, "fpn_channels": self.fpn_channels,
             "box_head_dim": self.box_head_dim, "mask_head_dim": self.mask_head_dim,
             "anchor_sizes": tuple(self.anchor_sizes), "aspect_ratios": tuple(self.aspect_ratios),
+            "mask_fine_level": self.mask_fine_level,
             "min_size": self.min_size, "max_size": self.max_size,
             "rpn_pre_nms_top_n_train": self.rpn_pre_nms_top_n_train,
             "rpn_post_nms_top_n_train": self.rpn_post_nms_top_n_train,
