@@ -103,10 +103,12 @@ def test_train_from_a_plain_model_export_and_load(tmp_path):
 
     common = ["train", "--data", str(data), "--preset", "tiny", "--quiet", "--iterations", "2"]
     assert cli(*common, "--out", str(tmp_path / "plain")) == 0
-    assert cli("export", "--checkpoint", str(tmp_path / "plain" / "checkpoint.pt"), "--out", str(tmp_path / "p.pt")) == 0
+    plain_ckpt = tmp_path / "plain" / "checkpoint.pt"
+    assert cli("export", "--checkpoint", str(plain_ckpt), "--out", str(tmp_path / "p.pt")) == 0
     assert cli(*common, "--out", str(tmp_path / "fine"), "--set", "mask_fine_level=true",
                "--init-weights", str(tmp_path / "p.pt")) == 0
-    assert cli("export", "--checkpoint", str(tmp_path / "fine" / "checkpoint.pt"), "--out", str(tmp_path / "f.pt")) == 0
+    fine_ckpt = tmp_path / "fine" / "checkpoint.pt"
+    assert cli("export", "--checkpoint", str(fine_ckpt), "--out", str(tmp_path / "f.pt")) == 0
     model, meta = load_inference_model(tmp_path / "f.pt", box_score_thresh=0.0)
     assert meta["model_kwargs"]["mask_fine_level"] is True and isinstance(model.backbone, MaskLevelFPN)
     with torch.inference_mode():
