@@ -78,9 +78,11 @@ schema: $(STAMP)
 # wide; ~95 min here); stage 4 continues that on the same data for MODEL_MORE_ITERATIONS at
 # half the learning rate (~70 min here); stage 5 continues that at larger inputs (320 px short
 # side, 288..352 drawn per image, up to 570 px wide) for MODEL_BIG_ITERATIONS (~90 min here);
-# all log the held-out curve on 60 images of seed 8. Then the mask threshold: swept on 300
-# images of seed 9 (MODEL_CALIB), the chosen one (MODEL_MASK_THRESHOLD) stored by the export;
-# and the evaluation on a test set with a seed no stage used (seed 7).
+# stage 6 adds the stride-4 mask level (mask_fine_level) and continues that at lr 0.003 for
+# MODEL_FINE_ITERATIONS (~85 min here); all log the held-out curve on 60 images of seed 8.
+# Then the mask threshold: swept on 300 images of seed 9 (MODEL_CALIB), the chosen one
+# (MODEL_MASK_THRESHOLD) stored by the export; and the evaluation on a test set with a seed
+# no stage used (seed 7).
 MODEL_BASE ?= runs/cpu-base/model.pt
 MODEL_DATA ?= runs/synth-s1
 MODEL_RUN ?= runs/cpu
@@ -93,8 +95,10 @@ MODEL_MORE_RUN ?= runs/cpu-more
 MODEL_MORE_ITERATIONS ?= 800
 MODEL_BIG_RUN ?= runs/cpu-320
 MODEL_BIG_ITERATIONS ?= 850
+MODEL_FINE_RUN ?= runs/cpu-fine
+MODEL_FINE_ITERATIONS ?= 700
 MODEL_CALIB ?= runs/calib-s9
-MODEL_MASK_THRESHOLD ?= 0.45
+MODEL_MASK_THRESHOLD ?= 0.4
 MODEL_TEST ?= runs/synth-test-s7
 MODEL_CURVE ?= runs/heldout-s8
 MODEL_OUT ?= grasplook/data/models/cpu_mobilenet.pt
@@ -120,13 +124,17 @@ model: $(STAMP) $(MODEL_BASE)
 	nice -n 15 $(PY) -m grasplook train --data $(MODEL_MIX_DATA) --data $(MODEL_SCENE) --out $(MODEL_BIG_RUN) --preset cpu \
 	  --iterations $(MODEL_BIG_ITERATIONS) --set min_size=320 --set max_size=570 --set train_min_sizes=288,320,352 \
 	  --set lr=0.01 --set warmup_iters=30 --init-weights $(MODEL_MORE_RUN)/model.pt --threads 2 $(CURVE_BIG)
+	nice -n 15 $(PY) -m grasplook train --data $(MODEL_MIX_DATA) --data $(MODEL_SCENE) --out $(MODEL_FINE_RUN) --preset cpu \
+	  --iterations $(MODEL_FINE_ITERATIONS) --set min_size=320 --set max_size=570 --set train_min_sizes=288,320,352 \
+	  --set lr=0.003 --set warmup_iters=30 --set mask_fine_level=true --init-weights $(MODEL_BIG_RUN)/model.pt \
+	  --threads 2 $(CURVE_MORE)
 	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_CALIB) --images 300 --seed 9 --train-fraction 0 --workers 2
-	$(PY) -m grasplook evaluate --data $(MODEL_CALIB) --weights $(MODEL_BIG_RUN)/checkpoint.pt --threads 2 \
-	  --mask-sweep 0.3,0.35,0.4,0.45,0.5 --out $(MODEL_BIG_RUN)/calib
-	$(PY) -m grasplook export --checkpoint $(MODEL_BIG_RUN)/checkpoint.pt --out $(MODEL_OUT) --score-threshold 0.5 \
+	$(PY) -m grasplook evaluate --data $(MODEL_CALIB) --weights $(MODEL_FINE_RUN)/checkpoint.pt --threads 2 \
+	  --mask-sweep 0.3,0.35,0.4,0.45,0.5 --out $(MODEL_FINE_RUN)/calib
+	$(PY) -m grasplook export --checkpoint $(MODEL_FINE_RUN)/checkpoint.pt --out $(MODEL_OUT) --score-threshold 0.5 \
 	  --mask-threshold $(MODEL_MASK_THRESHOLD)
 	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_TEST) --images 1000 --seed 7 --train-fraction 0 --workers 2
-	$(PY) -m grasplook evaluate --data $(MODEL_TEST) --weights $(MODEL_OUT) --out $(MODEL_BIG_RUN)/eval --threads 2 \
+	$(PY) -m grasplook evaluate --data $(MODEL_TEST) --weights $(MODEL_OUT) --out $(MODEL_FINE_RUN)/eval --threads 2 \
 	  --mask-sweep 0.5
 
 # The paper's recipe on one CUDA GPU (ResNet-101-FPN, lr 0.002, batch 4, float16 autocast):
