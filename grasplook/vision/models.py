@@ -23,6 +23,7 @@ from typing import Any
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 ARCHS = ("resnet101_fpn", "resnet50_fpn", "mobilenet_v3_fpn")
 
@@ -133,8 +134,6 @@ class MaskLevelFPN(nn.Module):
         reset_mask_level(self)
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        from torch.nn import functional as F
-
         feats = self.body(x)
         c2 = feats.pop("c2")
         out = self.fpn(feats)
@@ -147,9 +146,10 @@ def reset_mask_level(backbone: MaskLevelFPN) -> None:
     """The starting point: mask4 = P3 upsampled (see ``MaskLevelFPN``)."""
     with torch.no_grad():
         nn.init.zeros_(backbone.mask_lateral.weight)
-        nn.init.zeros_(backbone.mask_lateral.bias)
         nn.init.dirac_(backbone.mask_smooth.weight)
-        nn.init.zeros_(backbone.mask_smooth.bias)
+        for conv in (backbone.mask_lateral, backbone.mask_smooth):
+            if conv.bias is not None:
+                nn.init.zeros_(conv.bias)
 
 
 MASK_LEVEL_PREFIX = "backbone.mask_"  # the state-dict keys a model without the level lacks
