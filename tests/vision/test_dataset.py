@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from vision_cli import run_cli
 
 from grasplook.vision.classes import CLASS_NAMES
 from grasplook.vision.training.coco import decode, encode_instance
@@ -128,29 +129,18 @@ def test_refuses_to_mix_parameters(dataset_dir):
         generate(dataset_dir, DatasetParams(**{**PARAMS.__dict__, "seed": 99}), progress=False)
 
 
-def _cli(argv):
-    import argparse
-
-    from grasplook.vision.training.cli import add_commands
-
-    p = argparse.ArgumentParser()
-    add_commands(p.add_subparsers(dest="command"))
-    args = p.parse_args(argv)
-    return args.func(args)
-
-
 def test_cli_generate_and_usage_errors(tmp_path, capsys):
     from grasplook.errors import UsageError
 
-    assert _cli(["dataset", "generate", "--out", str(tmp_path / "d"), "--images", "4", "--size", "96x64",
+    assert run_cli(["dataset", "generate", "--out", str(tmp_path / "d"), "--images", "4", "--size", "96x64",
                  "--cutouts-per-class", "1", "--quiet"]) == 0
     assert "3 train + 1 test images" in capsys.readouterr().out
     with pytest.raises(UsageError, match="--images"):
-        _cli(["dataset", "generate", "--out", str(tmp_path), "--images", "0"])
+        run_cli(["dataset", "generate", "--out", str(tmp_path), "--images", "0"])
     with pytest.raises(UsageError, match="--size"):
-        _cli(["dataset", "generate", "--out", str(tmp_path), "--size", "big"])
+        run_cli(["dataset", "generate", "--out", str(tmp_path), "--size", "big"])
     with pytest.raises(UsageError, match="--cutouts"):
-        _cli(["dataset", "generate", "--out", str(tmp_path), "--cutouts", str(tmp_path / "none")])
+        run_cli(["dataset", "generate", "--out", str(tmp_path), "--cutouts", str(tmp_path / "none")])
 
 
 def test_user_cutouts_folder(tmp_path):

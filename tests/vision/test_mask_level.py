@@ -4,6 +4,7 @@ import dataclasses
 
 import pytest
 import torch
+from vision_cli import run_cli
 
 from grasplook.vision.models import MASK_LEVEL, MaskLevelFPN, build_model, load_state
 from grasplook.vision.training.presets import PRESETS
@@ -85,9 +86,6 @@ def test_the_resnet_fpns_refuse_it():
 
 
 def test_train_from_a_plain_model_export_and_load(tmp_path):
-    import argparse
-
-    from grasplook.vision.training.cli import add_commands
     from grasplook.vision.training.dataset import DatasetParams, generate
     from grasplook.vision.weights import load_inference_model
 
@@ -96,10 +94,7 @@ def test_train_from_a_plain_model_export_and_load(tmp_path):
                                  backgrounds=1, sprite_height_px=96), workers=1, progress=False)
 
     def cli(*argv):
-        p = argparse.ArgumentParser()
-        add_commands(p.add_subparsers(dest="command"))
-        args = p.parse_args(list(argv))
-        return args.func(args)
+        return run_cli(argv)
 
     common = ["train", "--data", str(data), "--preset", "tiny", "--quiet", "--iterations", "2"]
     assert cli(*common, "--out", str(tmp_path / "plain")) == 0

@@ -1,10 +1,10 @@
 """`grasplook dataset scene`: mock-camera frames of the lab scene as a COCO training set."""
 
-import argparse
 import json
 
 import numpy as np
 import pytest
+from vision_cli import run_cli
 
 from grasplook.errors import UsageError
 from grasplook.mocks.camera.dataset import SceneFrameParams
@@ -13,15 +13,6 @@ from grasplook.vision.errors import DatasetError
 from grasplook.vision.training.dataset import annotation_file, generate
 
 PARAMS = SceneFrameParams(images=6, seed=3, width=212, height=120, frames_per_scene=2)
-
-
-def _cli(argv):
-    from grasplook.vision.training.cli import add_commands
-
-    p = argparse.ArgumentParser()
-    add_commands(p.add_subparsers(dest="command"))
-    args = p.parse_args(argv)
-    return args.func(args)
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +75,7 @@ def test_cli_scene_then_train_on_composites_and_frames(scene_dir, tmp_path):
     generate(comp, DatasetParams(images=4, seed=5, width=128, height=96, train_fraction=1.0, cutouts_per_class=2,
                                  backgrounds=2, sprite_height_px=96), progress=False)
     run = tmp_path / "run"
-    assert _cli(["train", "--data", str(comp), "--data", str(scene_dir), "--out", str(run), "--preset", "tiny",
+    assert run_cli(["train", "--data", str(comp), "--data", str(scene_dir), "--out", str(run), "--preset", "tiny",
                  "--quiet", "--iterations", "2"]) == 0
     from grasplook.vision.training.engine import load_checkpoint
 
@@ -94,12 +85,12 @@ def test_cli_scene_then_train_on_composites_and_frames(scene_dir, tmp_path):
 
 def test_cli_scene_rejects_bad_values_and_a_changed_dataset(tmp_path, capsys):
     with pytest.raises(UsageError, match="--frames-per-scene"):
-        _cli(["dataset", "scene", "--out", str(tmp_path / "a"), "--frames-per-scene", "0"])
+        run_cli(["dataset", "scene", "--out", str(tmp_path / "a"), "--frames-per-scene", "0"])
     with pytest.raises(UsageError, match="--size"):
-        _cli(["dataset", "scene", "--out", str(tmp_path / "a"), "--size", "big"])
-    assert _cli(["dataset", "scene", "--out", str(tmp_path / "b"), "--images", "2", "--size", "106x60",
+        run_cli(["dataset", "scene", "--out", str(tmp_path / "a"), "--size", "big"])
+    assert run_cli(["dataset", "scene", "--out", str(tmp_path / "b"), "--images", "2", "--size", "106x60",
                  "--quiet"]) == 0
     assert "2 train + 0 test images" in capsys.readouterr().out
     with pytest.raises(DatasetError, match="different parameters"):
-        _cli(["dataset", "scene", "--out", str(tmp_path / "b"), "--images", "2", "--size", "106x60",
+        run_cli(["dataset", "scene", "--out", str(tmp_path / "b"), "--images", "2", "--size", "106x60",
               "--seed", "4", "--quiet"])

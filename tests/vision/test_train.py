@@ -1,12 +1,12 @@
 """Training: a tiny run lowers the loss, checkpoints resume exactly, export round-trips."""
 
-import argparse
 import dataclasses
 import json
 
 import numpy as np
 import pytest
 import torch
+from vision_cli import run_cli
 
 from grasplook.vision.models import build_model
 from grasplook.vision.training import engine
@@ -78,23 +78,14 @@ def test_checkpoint_resumes_exactly(dataset, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def _cli(argv):
-    from grasplook.vision.training.cli import add_commands
-
-    p = argparse.ArgumentParser()
-    add_commands(p.add_subparsers(dest="command"))
-    args = p.parse_args(argv)
-    return args.func(args)
-
-
 def test_cli_train_export_and_inference_weights(data_dir, tmp_path):
     run = tmp_path / "run"
-    assert _cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--quiet",
+    assert run_cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--quiet",
                  "--iterations", "2"]) == 0
     for name in ("checkpoint.pt", "log.jsonl", "config.json", "loss.png", "model.pt"):
         assert (run / name).is_file(), name
     w = tmp_path / "w.pt"
-    assert _cli(["export", "--checkpoint", str(run / "checkpoint.pt"), "--out", str(w)]) == 0
+    assert run_cli(["export", "--checkpoint", str(run / "checkpoint.pt"), "--out", str(w)]) == 0
     doc = torch.load(str(w), weights_only=True)
     assert doc["format"] == "grasplook-maskrcnn-1" and doc["arch"] == "mobilenet_v3_fpn"
     assert doc["class_names"][0] == "cell_scraper" and doc["num_classes"] == 9
@@ -109,18 +100,18 @@ def test_cli_train_export_and_inference_weights(data_dir, tmp_path):
     assert set(out) == {"boxes", "labels", "scores", "masks"}
     assert out["masks"].shape[1:] == (1, 96, 128)
     ev = tmp_path / "ev"
-    assert _cli(["evaluate", "--data", str(data_dir), "--weights", str(w), "--out", str(ev), "--quiet"]) == 0
+    assert run_cli(["evaluate", "--data", str(data_dir), "--weights", str(w), "--out", str(ev), "--quiet"]) == 0
     for name in ("table.md", "table.csv", "metrics.json", "comparison.md"):
         assert (ev / name).is_file(), name
     # a training checkpoint is accepted too
-    assert _cli(["evaluate", "--data", str(data_dir), "--weights", str(run / "checkpoint.pt"),
+    assert run_cli(["evaluate", "--data", str(data_dir), "--weights", str(run / "checkpoint.pt"),
                  "--max-images", "1", "--quiet"]) == 0
     # the stored mask threshold is the one evaluate uses; a sweep scores others from the same pass
     w4 = tmp_path / "w4.pt"
-    assert _cli(["export", "--checkpoint", str(run / "checkpoint.pt"), "--out", str(w4),
+    assert run_cli(["export", "--checkpoint", str(run / "checkpoint.pt"), "--out", str(w4),
                  "--mask-threshold", "0.4"]) == 0
     assert torch.load(str(w4), weights_only=True)["mask_threshold"] == 0.4
-    assert _cli(["evaluate", "--data", str(data_dir), "--weights", str(w4), "--out", str(ev), "--quiet",
+    assert run_cli(["evaluate", "--data", str(data_dir), "--weights", str(w4), "--out", str(ev), "--quiet",
                  "--max-images", "2", "--mask-sweep", "0.3,0.6"]) == 0
     metrics = json.loads((ev / "metrics.json").read_text())
     assert metrics["mask_threshold"] == 0.4 and list(metrics["mask_threshold_sweep"]) == ["0.3", "0.6"]
@@ -131,20 +122,20 @@ def test_cli_train_usage_errors(data_dir, tmp_path):
     from grasplook.errors import UsageError
 
     with pytest.raises(UsageError, match="--preset"):
-        _cli(["train", "--data", str(data_dir), "--out", str(tmp_path), "--preset", "huge"])
+        run_cli(["train", "--data", str(data_dir), "--out", str(tmp_path), "--preset", "huge"])
     with pytest.raises(UsageError, match="unknown training option"):
-        _cli(["train", "--data", str(data_dir), "--out", str(tmp_path), "--set", "wings=2"])
+        run_cli(["train", "--data", str(data_dir), "--out", str(tmp_path), "--set", "wings=2"])
     with pytest.raises(UsageError, match="--data"):
-        _cli(["train", "--data", str(tmp_path / "nope"), "--out", str(tmp_path), "--preset", "tiny"])
+        run_cli(["train", "--data", str(tmp_path / "nope"), "--out", str(tmp_path), "--preset", "tiny"])
     for flag, value in (("--mask-threshold", "1.0"), ("--mask-sweep", "0.4,0"), ("--mask-sweep", "0.4,x")):
         with pytest.raises(UsageError, match=flag):
-            _cli(["evaluate", "--data", str(data_dir), "--weights", str(tmp_path / "none.pt"), flag, value])
+            run_cli(["evaluate", "--data", str(data_dir), "--weights", str(tmp_path / "none.pt"), flag, value])
     with pytest.raises(UsageError, match="strictly between 0 and 1"):
-        _cli(["export", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "w.pt"),
+        run_cli(["export", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "w.pt"),
               "--mask-threshold", "0"])
     if not torch.cuda.is_available():  # `make model-gpu` on a machine without CUDA: a clear error
         with pytest.raises(UsageError, match="no CUDA device"):
-            _cli(["train", "--data", str(data_dir), "--out", str(tmp_path / "gpu"), "--preset", "tiny",
+            run_cli(["train", "--data", str(data_dir), "--out", str(tmp_path / "gpu"), "--preset", "tiny",
                   "--device", "cuda"])
 
 
@@ -206,12 +197,12 @@ def test_cli_train_with_a_held_out_set(data_dir, tmp_path):
     from grasplook.errors import UsageError
 
     run = tmp_path / "run"
-    assert _cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--quiet",
+    assert run_cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--quiet",
                  "--iterations", "2", "--eval-data", str(data_dir), "--eval-every", "1", "--eval-images", "2"]) == 0
     assert (run / "curve.jsonl").read_text().count("\n") == 2 and (run / "curve.png").is_file()
     with pytest.raises(UsageError, match="--eval-every"):
-        _cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--eval-data", str(data_dir),
+        run_cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--eval-data", str(data_dir),
               "--eval-every", "0"])
     with pytest.raises(UsageError, match="--eval-data"):
-        _cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--eval-data",
+        run_cli(["train", "--data", str(data_dir), "--out", str(run), "--preset", "tiny", "--eval-data",
               str(tmp_path / "nope")])
