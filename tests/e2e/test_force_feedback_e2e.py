@@ -124,14 +124,29 @@ async def test_pushing_into_the_floor_feels_the_wall_and_releasing_zeroes_it(dae
         """Within `within_s` + `per_stall_s` x the stall's length of a stall's end."""
         return any(0 <= row["t_s"] - end_s < within_s + per_stall_s * gap_s for end_s, gap_s in stalls)
 
+    # A shorter hitch (a few to tens of ms, the daemon or the sender held up while the other ran)
+    # shows in the replies' own following flag instead: the packets behind it come to the control
+    # loop in a burst, the next step is speed-limited (the arm closes in at its limit), the daemon
+    # answers `following` 0, and the following spring fades in and out over ramp_s — a small,
+    # real pull toward the lagging arm (measured: 0.03 N after an 18 ms hitch), not an error.
+    ramp_s = SETTINGS.force_feedback.ramp_s
+    lagging = [r["t_s"] for r in engaged if not r["following"]]
+
+    def after_lag(row):
+        """Within the spring's fade (ramp_s, and 0.05 s for the reply's path) of a not-following reply."""
+        return any(0 <= row["t_s"] - t_s < ramp_s + 0.05 for t_s in lagging)
+
     # Settled: once the handle has been back inside for 0.3 s (the following spring's 0.2 s fade
     # and the arm's lag), until the second push takes it out again, the force is zero, except
-    # within 0.2 s + twice a stall's length of its end (the catch-up above). Read over that whole
-    # stretch (about 1.5 s), so that a stalling host still leaves replies to read.
+    # within 0.2 s + twice a stall's length of its end (the catch-up above) and within the fade of
+    # a lag the daemon reported. Read over that whole stretch (about 1.5 s), so that a stalling
+    # host still leaves replies to read; the daemon must be following through most of it.
     inside = [r for r in engaged if 5.0 <= r["t_s"] < 8.0 and past(r) == 0.0]
     assert inside, "the handle never came back inside"
     assert min(abs(r["fz_n"]) for r in inside) <= 0.05, "the force never fell to zero inside"
-    settled = [r for r in inside if r["t_s"] >= inside[0]["t_s"] + 0.3 and not after_stall(r, 0.2, per_stall_s=2.0)]
+    late = [r for r in inside if r["t_s"] >= inside[0]["t_s"] + 0.3 and not after_stall(r, 0.2, per_stall_s=2.0)]
+    assert sum(1 for r in late if not r["following"]) <= 0.2 * len(late), "the arm lagged through the stretch"
+    settled = [r for r in late if not after_lag(r)]
     assert all(abs(r["fz_n"]) <= 0.05 for r in settled), (max(settled, key=lambda r: abs(r["fz_n"])), stalls)
     smooth = [(a, b) for a, b in zip(withdraw, withdraw[1:]) if not after_stall(b, 0.1)]
     assert smooth and max(abs(b["fz_n"] - a["fz_n"]) for a, b in smooth) < 0.5, stalls
