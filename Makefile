@@ -79,7 +79,9 @@ schema: $(STAMP)
 # half the learning rate (~70 min here); stage 5 continues that at larger inputs (320 px short
 # side, 288..352 drawn per image, up to 570 px wide) for MODEL_BIG_ITERATIONS (~90 min here);
 # stage 6 adds the stride-4 mask level (mask_fine_level) and continues that at lr 0.003 for
-# MODEL_FINE_ITERATIONS (~85 min here); all log the held-out curve on 60 images of seed 8.
+# MODEL_FINE_ITERATIONS (~85 min here); stage 7 continues that at 384 px inputs (352..416
+# drawn per image, up to 684 px wide) for MODEL_WIDE_ITERATIONS (~85 min here); all log the
+# held-out curve on 60 images of seed 8.
 # Then the mask threshold: swept on 300 images of seed 9 (MODEL_CALIB), the chosen one
 # (MODEL_MASK_THRESHOLD) stored by the export; and the evaluation on a test set with a seed
 # no stage used (seed 7).
@@ -97,6 +99,8 @@ MODEL_BIG_RUN ?= runs/cpu-320
 MODEL_BIG_ITERATIONS ?= 850
 MODEL_FINE_RUN ?= runs/cpu-fine
 MODEL_FINE_ITERATIONS ?= 700
+MODEL_WIDE_RUN ?= runs/cpu-384
+MODEL_WIDE_ITERATIONS ?= 500
 MODEL_CALIB ?= runs/calib-s9
 MODEL_MASK_THRESHOLD ?= 0.4
 MODEL_TEST ?= runs/synth-test-s7
@@ -128,13 +132,17 @@ model: $(STAMP) $(MODEL_BASE)
 	  --iterations $(MODEL_FINE_ITERATIONS) --set min_size=320 --set max_size=570 --set train_min_sizes=288,320,352 \
 	  --set lr=0.003 --set warmup_iters=30 --set mask_fine_level=true --init-weights $(MODEL_BIG_RUN)/model.pt \
 	  --threads 2 $(CURVE_MORE)
+	nice -n 15 $(PY) -m grasplook train --data $(MODEL_MIX_DATA) --data $(MODEL_SCENE) --out $(MODEL_WIDE_RUN) --preset cpu \
+	  --iterations $(MODEL_WIDE_ITERATIONS) --set min_size=384 --set max_size=684 --set train_min_sizes=352,384,416 \
+	  --set lr=0.003 --set warmup_iters=30 --set mask_fine_level=true --init-weights $(MODEL_FINE_RUN)/model.pt \
+	  --threads 2 $(CURVE_MORE)
 	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_CALIB) --images 300 --seed 9 --train-fraction 0 --workers 2
-	$(PY) -m grasplook evaluate --data $(MODEL_CALIB) --weights $(MODEL_FINE_RUN)/checkpoint.pt --threads 2 \
-	  --mask-sweep 0.3,0.35,0.4,0.45,0.5 --out $(MODEL_FINE_RUN)/calib
-	$(PY) -m grasplook export --checkpoint $(MODEL_FINE_RUN)/checkpoint.pt --out $(MODEL_OUT) --score-threshold 0.5 \
+	$(PY) -m grasplook evaluate --data $(MODEL_CALIB) --weights $(MODEL_WIDE_RUN)/checkpoint.pt --threads 2 \
+	  --mask-sweep 0.3,0.35,0.4,0.45,0.5 --out $(MODEL_WIDE_RUN)/calib
+	$(PY) -m grasplook export --checkpoint $(MODEL_WIDE_RUN)/checkpoint.pt --out $(MODEL_OUT) --score-threshold 0.5 \
 	  --mask-threshold $(MODEL_MASK_THRESHOLD)
 	nice -n 15 $(PY) -m grasplook dataset generate --out $(MODEL_TEST) --images 1000 --seed 7 --train-fraction 0 --workers 2
-	$(PY) -m grasplook evaluate --data $(MODEL_TEST) --weights $(MODEL_OUT) --out $(MODEL_FINE_RUN)/eval --threads 2 \
+	$(PY) -m grasplook evaluate --data $(MODEL_TEST) --weights $(MODEL_OUT) --out $(MODEL_WIDE_RUN)/eval --threads 2 \
 	  --mask-sweep 0.5
 
 # The paper's recipe on one CUDA GPU (ResNet-101-FPN, lr 0.002, batch 4, float16 autocast):
