@@ -17,8 +17,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
@@ -31,25 +29,10 @@ def main() -> int:
     p.add_argument("--threads", type=int, default=2)
     args = p.parse_args()
 
-    from grasplook.config import Settings
-    from grasplook.mocks.camera.scene import HOME_CAM2BASE
-    from grasplook.mocks.camera.source import MockCamera
-    from grasplook.mocks.haptic.motions import survey
-    from grasplook.vision.runtime.handeye import cam2flange_from_pose
+    from bench._survey_frames import survey_frames
     from grasplook.vision.runtime.inference import MaskRCNNDetector
 
-    s = Settings()
-    c2f = cam2flange_from_pose(s.camera.cam2flange)
-    rot = np.asarray(s.mapping.haptic2base_rotation, float) * s.mapping.scale
-    motion = survey()
-    cam = MockCamera(lambda t: None, c2f, s.camera.width, s.camera.height, seed=args.seed,
-                     scene_center_base_m=tuple(s.camera.mock.scene_center_base_m))
-    frames = []
-    for k, t in enumerate(np.linspace(0.0, motion.duration_s, args.frames, endpoint=False)):
-        cam2base = HOME_CAM2BASE.copy()
-        cam2base[:3, 3] += rot @ np.asarray(motion.at(float(t))[0])
-        frames.append(cam.render_at(float(k), cam2base @ np.linalg.inv(c2f)))
-    cam.close()
+    frames = survey_frames(args.seed, args.frames)
     detectors = [MaskRCNNDetector(w, torch_threads=args.threads) for w in args.weights]
     for det in detectors:
         det.detect(frames[0])  # first call: allocations, not the steady state

@@ -18,8 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
@@ -41,30 +39,17 @@ def main() -> int:
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args()
 
-    from grasplook.config import Settings
-    from grasplook.mocks.camera.scene import HOME_CAM2BASE
-    from grasplook.mocks.camera.source import MockCamera
-    from grasplook.mocks.haptic.motions import survey
+    from bench._survey_frames import survey_frames
     from grasplook.vision.classes import CLASS_NAMES
-    from grasplook.vision.runtime.handeye import cam2flange_from_pose
     from grasplook.vision.runtime.inference import MaskRCNNDetector
 
-    s = Settings()
-    c2f = cam2flange_from_pose(s.camera.cam2flange)
-    rot = np.asarray(s.mapping.haptic2base_rotation, float) * s.mapping.scale
     det = MaskRCNNDetector(args.weights, score_threshold=args.score_threshold, min_size=args.min_size,
                            torch_threads=args.threads)
-    motion = survey()
     visible = {n: 0 for n in CLASS_NAMES}
     found = {n: 0 for n in CLASS_NAMES}
     t0 = time.perf_counter()
     for seed in args.seeds:
-        cam = MockCamera(lambda t: None, c2f, s.camera.width, s.camera.height, seed=seed,
-                         scene_center_base_m=tuple(s.camera.mock.scene_center_base_m))
-        for k, t in enumerate(np.linspace(0.0, motion.duration_s, args.frames, endpoint=False)):
-            cam2base = HOME_CAM2BASE.copy()
-            cam2base[:3, 3] += rot @ np.asarray(motion.at(float(t))[0])
-            frame = cam.render_at(float(k), cam2base @ np.linalg.inv(c2f))
+        for frame in survey_frames(seed, args.frames):
             dets = det.detect(frame)
             for g in frame.ground_truth:
                 if g.truncated or g.visible_fraction < 0.5:
@@ -72,7 +57,6 @@ def main() -> int:
                 visible[g.class_name] += 1
                 if any(d.class_name == g.class_name and box_iou(d.box, g.box) >= 0.5 for d in dets):
                     found[g.class_name] += 1
-        cam.close()
     n_frames = len(args.seeds) * args.frames
     print(f"weights {args.weights}, seeds {args.seeds}, {n_frames} frames, score >= {args.score_threshold}, "
           f"{(time.perf_counter() - t0) / n_frames:.2f} s/frame")

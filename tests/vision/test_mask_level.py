@@ -93,17 +93,14 @@ def test_train_from_a_plain_model_export_and_load(tmp_path):
     generate(data, DatasetParams(images=4, seed=6, width=128, height=96, cutouts_per_class=1,
                                  backgrounds=1, sprite_height_px=96), workers=1, progress=False)
 
-    def cli(*argv):
-        return run_cli(argv)
-
     common = ["train", "--data", str(data), "--preset", "tiny", "--quiet", "--iterations", "2"]
-    assert cli(*common, "--out", str(tmp_path / "plain")) == 0
+    assert run_cli([*common, "--out", str(tmp_path / "plain")]) == 0
     plain_ckpt = tmp_path / "plain" / "checkpoint.pt"
-    assert cli("export", "--checkpoint", str(plain_ckpt), "--out", str(tmp_path / "p.pt")) == 0
-    assert cli(*common, "--out", str(tmp_path / "fine"), "--set", "mask_fine_level=true",
-               "--init-weights", str(tmp_path / "p.pt")) == 0
+    assert run_cli(["export", "--checkpoint", str(plain_ckpt), "--out", str(tmp_path / "p.pt")]) == 0
+    assert run_cli([*common, "--out", str(tmp_path / "fine"), "--set", "mask_fine_level=true",
+                    "--init-weights", str(tmp_path / "p.pt")]) == 0
     fine_ckpt = tmp_path / "fine" / "checkpoint.pt"
-    assert cli("export", "--checkpoint", str(fine_ckpt), "--out", str(tmp_path / "f.pt")) == 0
+    assert run_cli(["export", "--checkpoint", str(fine_ckpt), "--out", str(tmp_path / "f.pt")]) == 0
     model, meta = load_inference_model(tmp_path / "f.pt", box_score_thresh=0.0)
     assert meta["model_kwargs"]["mask_fine_level"] is True and isinstance(model.backbone, MaskLevelFPN)
     with torch.inference_mode():
