@@ -20,7 +20,12 @@ help:
 	@echo "make model-gpu - the paper's ResNet-101 recipe on a CUDA GPU, time-bounded"
 	@echo "make fuzz / make soak - long reliability runs (docs/reliability.md)"
 
+# torch and torchvision alone take 5.6 GB in .venv (PyPI's x86_64 build carries CUDA) and pip
+# unpacks them in $$TMPDIR first: say so plainly before pip fails half-way with ENOSPC.
+INSTALL_NEEDS_GB ?= 8
+
 $(STAMP): pyproject.toml
+	@test -x $(PY) || sh scripts/check_disk.sh $(INSTALL_NEEDS_GB) . "$${TMPDIR:-/tmp}"
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test,foxglove,lerobot]'

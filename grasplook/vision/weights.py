@@ -34,8 +34,12 @@ DEFAULT_MASK_THRESHOLD = 0.5
 
 def export_checkpoint(checkpoint_path, out_path, *, half: bool = True,
                       score_threshold: float = DEFAULT_SCORE_THRESHOLD,
-                      mask_threshold: float = DEFAULT_MASK_THRESHOLD) -> dict:
-    """Write the inference weights of a training checkpoint; returns the written dict."""
+                      mask_threshold: float = DEFAULT_MASK_THRESHOLD,
+                      inference_settings: dict | None = None) -> dict:
+    """Write the inference weights of a training checkpoint; returns the written dict.
+
+    *inference_settings* (``training/inference_settings.py``: the RPN's proposal counts, detections
+    per image, ...) replace the trained config's in ``model_kwargs``; ``trained`` keeps that config."""
     from grasplook.vision.training.presets import TrainConfig
 
     ckpt = _load(checkpoint_path)
@@ -45,6 +49,7 @@ def export_checkpoint(checkpoint_path, out_path, *, half: bool = True,
     state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in ckpt["model"].items()}
     kwargs = cfg.model_kwargs()
     kwargs["pretrained_backbone"] = False  # the weights are all in model_state
+    kwargs.update(inference_settings or {})
     kwargs = {k: (list(v) if isinstance(v, tuple) else v) for k, v in kwargs.items()}
     doc = {
         "format": FORMAT, "arch": cfg.arch, "preset": cfg.preset,

@@ -47,6 +47,9 @@ def add_commands(subparsers) -> None:
     ev.add_argument("--mask-sweep", metavar="T1,T2,...",
                     help="also score mask AP at these mask thresholds (same detections), "
                          "to choose the one export stores")
+    ev.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="a test-time setting (repeatable): rpn_pre_nms_top_n_test, rpn_post_nms_top_n_test, "
+                         "box_detections_per_img, box_score_thresh, box_nms_thresh (default: the file's)")
     ev.add_argument("--max-images", type=int, help="evaluate only the first N images")
     ev.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     ev.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
@@ -65,6 +68,10 @@ def add_commands(subparsers) -> None:
     ex.add_argument("--mask-threshold", type=float, default=0.5,
                     help="mask probability above which a pixel is the instance's, stored in the file "
                          "(default 0.5; choose it with `evaluate --mask-sweep` on a held-out set)")
+    ex.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="a test-time setting (repeatable): rpn_pre_nms_top_n_test, rpn_post_nms_top_n_test, "
+                         "box_detections_per_img, box_score_thresh, box_nms_thresh, stored in the file "
+                         "(default: the checkpoint's; try them first with `evaluate --set`)")
     ex.set_defaults(func=_export)
 
 
@@ -172,12 +179,13 @@ def _export(args: argparse.Namespace) -> int:
     if args.checkpoint is None or args.out is None:
         raise UsageError("export: the model export needs --checkpoint and --out; "
                          "to export sessions as a dataset: grasplook export lerobot SESSION... --out DIR")
-    from grasplook.vision.training.evaluate import check_mask_threshold
+    from grasplook.vision.training.inference_settings import check_mask_threshold, parse_inference_settings
     from grasplook.vision.weights import export_checkpoint
 
     mask_threshold = check_mask_threshold(args.mask_threshold, "--mask-threshold")
+    settings = parse_inference_settings(getattr(args, "set", None))
     doc = export_checkpoint(args.checkpoint, args.out, half=not args.float32, score_threshold=args.score_threshold,
-                            mask_threshold=mask_threshold)
+                            mask_threshold=mask_threshold, inference_settings=settings)
     size_mb = Path(args.out).stat().st_size / 1e6
     print(f"{args.out}: {doc['arch']} ({doc['preset']}), {doc['trained']['iterations']} iterations, "
           f"masks at > {doc['mask_threshold']:g}, {size_mb:.1f} MB")

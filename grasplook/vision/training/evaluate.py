@@ -266,14 +266,16 @@ def write_outputs(results: dict, out_dir) -> None:
             w.writerow(["" if isinstance(v, float) and math.isnan(v) else v for v in row])
 
 
-def load_any_model(path):
-    """(model, metadata) from an inference weights file or a training checkpoint."""
+def load_any_model(path, **inference_settings):
+    """(model, metadata) from an inference weights file or a training checkpoint;
+    *inference_settings* (``inference_settings.py``) replace the stored ones."""
     from grasplook.vision.weights import _load, build_from_weights, read_weights
 
     doc = _load(path)
     if "model_state" in doc:
         doc = read_weights(path)
-        return build_from_weights(doc), {k: v for k, v in doc.items() if k != "model_state"}
+        return (build_from_weights(doc, **inference_settings),
+                {k: v for k, v in doc.items() if k != "model_state"})
     if "model" in doc and "config" in doc:
         from grasplook.vision.models import build_model
         from grasplook.vision.training.presets import TrainConfig
@@ -281,6 +283,7 @@ def load_any_model(path):
         cfg = TrainConfig.from_dict(doc["config"])
         kw = cfg.model_kwargs()
         kw["pretrained_backbone"] = False
+        kw.update(inference_settings)
         model = build_model(cfg.arch, len(doc["class_names"]) + 1, **kw)
         model.load_state_dict(doc["model"])
         return model.eval(), {"arch": cfg.arch, "class_names": doc["class_names"], "preset": cfg.preset}
@@ -345,6 +348,11 @@ def main(args) -> int:
     from grasplook.vision.errors import DatasetError
     from grasplook.vision.training.dataset import annotation_file
     from grasplook.vision.training.engine import CocoInstances
+    from grasplook.vision.training.inference_settings import (
+        check_mask_threshold,
+        parse_inference_settings,
+        parse_mask_thresholds,
+    )
     from grasplook.vision.weights import DEFAULT_MASK_THRESHOLD
 
     if args.split not in ("train", "test"):
@@ -354,8 +362,9 @@ def main(args) -> int:
     sweep = parse_mask_thresholds(args.mask_sweep or "", "--mask-sweep")
     if args.mask_threshold is not None:
         check_mask_threshold(args.mask_threshold, "--mask-threshold")
+    settings = parse_inference_settings(getattr(args, "set", None))
     torch.set_num_threads(max(1, args.threads))
-    model, meta = load_any_model(args.weights)
+    model, meta = load_any_model(args.weights, **settings)
     mask_threshold = (args.mask_threshold if args.mask_threshold is not None
                       else meta.get("mask_threshold", DEFAULT_MASK_THRESHOLD))
     dataset = CocoInstances(annotation_file(args.data, args.split), args.data)
@@ -367,33 +376,14 @@ def main(args) -> int:
                              mask_sweep=sweep, max_images=args.max_images, device=device,
                              progress=not args.quiet)
     results["weights"] = str(args.weights)
+    if settings:
+        results["inference_settings"] = settings
     results["data"] = str(args.data)
     print(to_markdown(results))
     if args.out:
         write_outputs(results, args.out)
         print(f"wrote {Path(args.out) / 'table.md'}, table.csv, metrics.json, comparison.md")
     return 0
-
-
-def parse_mask_thresholds(text: str, flag: str) -> tuple[float, ...]:
-    """Comma-separated mask thresholds, e.g. ``0.4,0.5`` -> (0.4, 0.5); each strictly between
-    0 and 1 (a UsageError naming *flag* otherwise)."""
-    from grasplook.errors import UsageError
-
-    try:
-        values = tuple(float(t) for t in text.replace(" ", "").split(",") if t)
-    except ValueError:
-        raise UsageError(f"{flag}: expected numbers separated by commas, got {text!r}") from None
-    return tuple(check_mask_threshold(v, flag) for v in values)
-
-
-def check_mask_threshold(value: float, flag: str) -> float:
-    """*value* if it is a probability strictly between 0 and 1 (a UsageError naming *flag* otherwise)."""
-    from grasplook.errors import UsageError
-
-    if not 0.0 < value < 1.0:
-        raise UsageError(f"{flag}: a mask threshold is a probability strictly between 0 and 1, got {value:g}")
-    return float(value)
 
 
 assert tuple(PAPER_TABLE_I) == CLASS_NAMES
