@@ -3,7 +3,7 @@
 Writes into ``--out``: ``checkpoint.pt`` (model, optimizer, scheduler, scaler, iteration,
 resolved config, class names), ``log.jsonl`` (losses every ``log_every`` iterations),
 ``config.json``, ``loss.png`` and, when training completes or stops on its time budget,
-``model.pt`` (inference weights, see ``export.py``); with ``--eval-data``, ``curve.jsonl``,
+``model.pt`` (inference weights, see ``grasplook/vision/weights.py``); with ``--eval-data``, ``curve.jsonl``,
 ``curve.png`` and ``best.pt`` (the held-out curve, see ``curve.py``). Re-running with the same ``--out``
 resumes from its checkpoint. Multi-GPU: ``torchrun --nproc-per-node N -m grasplook train ...``.
 """
