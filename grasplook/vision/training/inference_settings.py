@@ -3,8 +3,8 @@
 ``--set KEY=VALUE`` of ``evaluate`` and ``export``: what the network keeps at inference (the RPN's
 proposals, detections per image, ...), not its weights, so they can be tried on a held-out set
 (``evaluate --set``) and stored in a weights file (``export --set``) without training again.
-Anything else (anchors, input size, heads) needs training and is refused here. And the mask
-threshold (``--mask-threshold``, ``--mask-sweep``).
+Anything else (anchors, input size, heads) needs training and is refused here. The checks of
+the mask threshold (``--mask-threshold``, ``--mask-sweep``) live here too.
 """
 
 from __future__ import annotations

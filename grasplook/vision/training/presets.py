@@ -119,7 +119,8 @@ _RESNET: dict[str, Any] = dict(iterations=10_000, batch_size=4, lr=0.002, warmup
 # inputs 224..288 px drawn per image (scale jitter), evaluated at 256. 0.75x the cpu-base anchors,
 # so that the fine-tuned RPN starts close to what it learnt. At test time the RPN keeps 1000 proposals
 # a level before NMS and 300 after (cpu-base: 300 / 100): with ~8 instruments a frame, the fewer
-# proposals lost the small ones (mask AP50 66.4 -> 71.5 on the held-out 60, same weights; 1.3x the time).
+# proposals lost the small ones (mask AP50 66.4 -> 71.3 on the held-out 60, same weights; 1.3x the
+# time in `evaluate`, 1.02x in the perception runtime, which kept 300 after NMS already).
 _CPU: dict[str, Any] = dict(iterations=1800, lr=0.02, warmup_iters=50, lr_schedule="cosine", min_lr_frac=0.01,
             anchor_sizes=(12, 24, 48, 96, 192), max_size=384, train_min_sizes=(224, 256, 288),
             hflip_prob=0.5, vflip_prob=0.5, colour_jitter=0.3, blur_prob=0.3,
