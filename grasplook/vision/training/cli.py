@@ -183,7 +183,7 @@ def _export(args: argparse.Namespace) -> int:
     from grasplook.vision.weights import export_checkpoint
 
     mask_threshold = check_mask_threshold(args.mask_threshold, "--mask-threshold")
-    settings = parse_inference_settings(getattr(args, "set", None))
+    settings = parse_inference_settings(args.set)
     doc = export_checkpoint(args.checkpoint, args.out, half=not args.float32, score_threshold=args.score_threshold,
                             mask_threshold=mask_threshold, inference_settings=settings)
     size_mb = Path(args.out).stat().st_size / 1e6

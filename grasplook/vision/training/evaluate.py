@@ -362,7 +362,7 @@ def main(args) -> int:
     sweep = parse_mask_thresholds(args.mask_sweep or "", "--mask-sweep")
     if args.mask_threshold is not None:
         check_mask_threshold(args.mask_threshold, "--mask-threshold")
-    settings = parse_inference_settings(getattr(args, "set", None))
+    settings = parse_inference_settings(args.set)
     torch.set_num_threads(max(1, args.threads))
     model, meta = load_any_model(args.weights, **settings)
     mask_threshold = (args.mask_threshold if args.mask_threshold is not None

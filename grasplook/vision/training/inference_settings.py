@@ -56,12 +56,12 @@ INFERENCE_SETTINGS: dict[str, Callable[[str], Any]] = {
 def parse_inference_settings(items: Iterable[str] | None, flag: str = "--set") -> dict[str, Any]:
     """``["rpn_post_nms_top_n_test=300", ...]`` -> {keyword: value}; a UsageError naming the item
     for a malformed pair, a key that is not a test-time setting, or a value out of range."""
+    from grasplook.vision.training.presets import parse_assignments
+
     settings: dict[str, Any] = {}
-    for item in items or ():
-        key, sep, text = item.partition("=")
-        key, text = key.strip(), text.strip()
-        if not sep or not key or not text:
-            raise UsageError(f"{flag}: expected KEY=VALUE, got {item!r}")
+    for key, text in parse_assignments(items, flag).items():
+        if not key or not text:
+            raise UsageError(f"{flag}: expected KEY=VALUE, got {key + '=' + text!r}")
         parse = INFERENCE_SETTINGS.get(key)
         if parse is None:
             raise UsageError(f"{flag}: {key!r} is not a test-time setting; expected one of "

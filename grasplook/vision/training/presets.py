@@ -147,6 +147,20 @@ def get_preset(name: str) -> TrainConfig:
         raise KeyError(name) from None
 
 
+def parse_assignments(items, flag: str) -> dict[str, str]:
+    """``["KEY=VALUE", ...]`` (a repeatable ``--set``) -> {KEY: VALUE}, both stripped, split at the
+    first ``=``; a UsageError naming *flag* for an item without one."""
+    from grasplook.errors import UsageError
+
+    pairs = {}
+    for item in items or ():
+        if "=" not in item:
+            raise UsageError(f"{flag}: expected KEY=VALUE, got {item!r}")
+        key, value = item.split("=", 1)
+        pairs[key.strip()] = value.strip()
+    return pairs
+
+
 def apply_overrides(cfg: TrainConfig, overrides: dict) -> TrainConfig:
     """A copy of *cfg* with *overrides* (field -> value, values parsed to the field's type)."""
     fields = {f.name: f for f in dataclasses.fields(TrainConfig)}

@@ -18,16 +18,11 @@ from grasplook.errors import UsageError
 
 
 def resolve_config(args):
-    from grasplook.vision.training.presets import PRESETS, apply_overrides
+    from grasplook.vision.training.presets import PRESETS, apply_overrides, parse_assignments
 
     if args.preset not in PRESETS:
         raise UsageError(f"--preset: unknown preset {args.preset!r}; expected one of {', '.join(PRESETS)}")
-    overrides = {}
-    for item in args.set or []:
-        if "=" not in item:
-            raise UsageError(f"--set: expected KEY=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        overrides[k.strip()] = v.strip()
+    overrides: dict = parse_assignments(args.set, "--set")
     for name in ("iterations", "batch_size", "lr", "seed", "max_minutes"):
         v = getattr(args, name, None)
         if v is not None:
