@@ -156,7 +156,8 @@ class Application:
                                tool_position_at=self.tcp.position_m, robot=self.robot, gripper=self.gripper)
         self.haptic = HapticInput(self.tracker, udp_host=s.haptic.udp_host, udp_port=s.haptic.udp_port,
                                   tcp_host=s.haptic.tcp_host, tcp_port=s.haptic.tcp_port,
-                                  allowed_sources=s.haptic.allowed_sources, on_sample=self._on_haptic)
+                                  allowed_sources=s.haptic.allowed_sources, on_sample=self._on_haptic,
+                                  side_message=self.force.wall_model_datagram)
         self._build_perception()
         self._build_video()
         self.registry = make_registry(self)

@@ -3,7 +3,9 @@
 `on_sample` runs for each accepted packet; when it returns a `ForceReply`, that reply goes
 back to the packet's source — UDP: a datagram to the sender's address and port; TCP: on the
 same connection, length-prefixed — so each accepted packet gets at most one reply and a
-dropped packet none. A TCP sender that stops reading loses replies (counted in
+dropped packet none. Over UDP, `side_message` may add one more datagram after the reply (the
+wall model for a sender that renders the walls itself, teleop/wall_model.py); TCP carries
+replies only. A TCP sender that stops reading loses replies (counted in
 `replies_dropped`) instead of growing our buffer.
 """
 
@@ -24,15 +26,18 @@ log = logging.getLogger("grasplook.haptic")
 
 OnSample = Callable[[HapticSample], "ForceReply | None"]
 SendReply = Callable[[ForceReply], None]
+SideMessage = Callable[[HapticSample], "bytes | None"]
 TCP_REPLY_BUFFER_BYTES = 64 * 1024  # beyond this much unsent data the peer is not reading
 
 
 class _Gate:
     """Decode, check the sender, offer to the tracker, call on_sample: shared by UDP and TCP."""
 
-    def __init__(self, tracker: HapticTracker, on_sample: OnSample | None, allowed_sources: tuple[str, ...]) -> None:
+    def __init__(self, tracker: HapticTracker, on_sample: OnSample | None, allowed_sources: tuple[str, ...],
+                 side_message: SideMessage | None = None) -> None:
         self.tracker = tracker
         self.on_sample = on_sample
+        self.side_message = side_message
         self.allowed = frozenset(allowed_sources)
         self.replies_sent = 0
         self.replies_dropped = 0
@@ -40,7 +45,8 @@ class _Gate:
     def allowed_peer(self, host: str) -> bool:
         return not self.allowed or host in self.allowed
 
-    def handle(self, payload: bytes, source: str, send_reply: SendReply) -> None:
+    def handle(self, payload: bytes, source: str, send_reply: SendReply,
+               send_side: Callable[[bytes], None] | None = None) -> None:
         try:
             packet = decode(payload)
         except PacketError as exc:
@@ -52,6 +58,10 @@ class _Gate:
         reply = self.on_sample(sample)
         if reply is not None:
             send_reply(reply)
+        if send_side is not None and self.side_message is not None:
+            extra = self.side_message(sample)
+            if extra is not None:
+                send_side(extra)
 
 
 class _UdpProtocol(asyncio.DatagramProtocol):
@@ -64,7 +74,8 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         if not self.gate.allowed_peer(host):
             self.gate.tracker.drop("not_allowed_source")
             return
-        self.gate.handle(data, f"udp:{host}:{port}", lambda reply: self._send_reply(reply, addr))
+        self.gate.handle(data, f"udp:{host}:{port}", lambda reply: self._send_reply(reply, addr),
+                         lambda extra: self._send_side(extra, addr))
 
     def connection_made(self, transport) -> None:
         self.transport = transport
@@ -75,6 +86,10 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         self.transport.sendto(force_reply.encode(reply), addr)
         self.gate.replies_sent += 1
 
+    def _send_side(self, data: bytes, addr) -> None:
+        if self.transport is not None:
+            self.transport.sendto(data, addr)
+
     def error_received(self, exc: Exception) -> None:
         log.warning("haptic UDP socket error: %s", exc)
 
@@ -83,9 +98,10 @@ class HapticInput:
     """Owns the UDP and TCP listeners. `start()` binds; ports are readable afterwards."""
 
     def __init__(self, tracker: HapticTracker, *, udp_host: str, udp_port: int, tcp_host: str, tcp_port: int,
-                 allowed_sources: tuple[str, ...] = (), on_sample: OnSample | None = None) -> None:
+                 allowed_sources: tuple[str, ...] = (), on_sample: OnSample | None = None,
+                 side_message: SideMessage | None = None) -> None:
         self.tracker = tracker
-        self._gate = _Gate(tracker, on_sample, allowed_sources)
+        self._gate = _Gate(tracker, on_sample, allowed_sources, side_message)
         self._udp_addr = (udp_host, udp_port)
         self._tcp_addr = (tcp_host, tcp_port)
         self._udp_transport: asyncio.DatagramTransport | None = None

@@ -57,10 +57,29 @@ def add_commands(subparsers) -> None:
                         help="cap on the applied handle force, newtons, below the Omega.7's 12 (default 10)")
     haptic.add_argument("--max-gripper-force", type=float, default=5.0, metavar="N",
                         help="cap on the applied gripper force, newtons (default 5)")
-    haptic.add_argument("--reply-timeout", type=int, default=3, metavar="PACKETS",
-                        help="zero the force when the newest reply is this many packets old (default 3)")
+    haptic.add_argument("--reply-timeout", type=int, default=20, metavar="PACKETS",
+                        help="zero the force when no reply has arrived for this many cycles (default 20)")
     haptic.add_argument("--count", type=int, default=None, metavar="N",
                         help="stop after N packets (default: run until Ctrl-C)")
+    haptic.add_argument("--config", default=None, metavar="FILE",
+                        help="read [force_feedback] passivity from this config file")
+    haptic.add_argument("--passivity", choices=("off", "observer", "controller"), default=None,
+                        help="passivity at the handle (docs/kinesthetic.md; default: the config's, else controller)")
+    haptic.add_argument("--no-local-walls", action="store_true",
+                        help="leave the walls to the server's replies instead of rendering them here (UDP)")
+    haptic.add_argument("--health", type=_host_port, default=None, metavar="HOST:PORT",
+                        help="serve GET /health (the bridge's status as JSON) here, e.g. 127.0.0.1:8770")
+    haptic.add_argument("--csv", default=None, metavar="FILE", help="record one row per device cycle to FILE")
+    sim = haptic.add_argument_group("simulated device (no hardware)")
+    sim.add_argument("--simulate", action="store_true",
+                     help="a simulated Omega.7 held by a simulated hand instead of the SDK (docs/kinesthetic.md)")
+    sim.add_argument("--motion", choices=("floor", "wall", "grasp"), default=None,
+                     help="what the simulated hand does (default floor)")
+    sim.add_argument("--seconds", type=float, default=None, metavar="S",
+                     help="stop after S seconds of simulation (default 5)")
+    sim.add_argument("--hand", choices=("relaxed", "firm"), default="relaxed",
+                     help="the simulated grip: relaxed 300 N/m 5 N·s/m, firm 300 N/m 15 N·s/m (default relaxed)")
+    sim.add_argument("--left-handed", action="store_true", help="simulate a left-handed device")
     haptic.set_defaults(func=_run_haptic)
 
     fox = subparsers.add_parser(
@@ -82,7 +101,7 @@ def _run_haptic(args: argparse.Namespace) -> int:
     import threading
 
     from grasplook.errors import UsageError
-    from grasplook.integrations.haptic_bridge import ButtonMap, HapticBridge, Omega7, PacketSender
+    from grasplook.integrations.haptic_bridge import ButtonMap, HapticBridge, PacketSender
 
     if args.rate is not None and not 1.0 <= args.rate <= 10000.0:
         raise UsageError("--rate: must be between 1 and 10000 packets per second")
@@ -98,23 +117,89 @@ def _run_haptic(args: argparse.Namespace) -> int:
         raise UsageError("--reply-timeout: must be 1..1000 packets")
     if args.count is not None and args.count < 1:
         raise UsageError("--count: must be at least 1")
+    if not args.simulate:
+        for name in ("motion", "seconds"):
+            if getattr(args, name) is not None:
+                raise UsageError(f"--{name}: only with --simulate")
+        if args.left_handed:
+            raise UsageError("--left-handed: only with --simulate (a real device reports its handedness)")
+    if args.seconds is not None and not 0.0 < args.seconds <= 3600.0:
+        raise UsageError("--seconds: must be more than 0 and at most 3600")
+    passivity = args.passivity or _configured_passivity(args.config)
     transport, (host, port) = ("tcp", args.tcp) if args.tcp else ("udp", args.udp or ("127.0.0.1", 5005))
+    device = _simulated_device(args) if args.simulate else _omega7(args)
+    recorder = stream = health = None
+    if args.csv:
+        from grasplook.integrations.bridge_record import CycleRecorder
+
+        try:
+            stream = open(args.csv, "w", newline="")
+        except OSError as exc:
+            raise UsageError(f"--csv: cannot write {args.csv}: {exc.strerror}") from exc
+        recorder = CycleRecorder(stream)
     bridge = HapticBridge(
-        Omega7(device_index=args.device, gravity_compensation=not args.no_gravity_compensation),
-        PacketSender(host, port, transport),
+        device, PacketSender(host, port, transport),
         buttons=ButtonMap(args.engage_button, args.trial_button, args.scale_up_button, args.scale_down_button),
         open_gap_m=args.gripper_open_m, closed_gap_m=args.gripper_closed_m, rate_hz=args.rate,
         max_rate_hz=args.max_rate, force_feedback=not args.no_force_feedback, max_force_n=args.max_force,
-        max_gripper_force_n=args.max_gripper_force, reply_timeout_packets=args.reply_timeout)
+        max_gripper_force_n=args.max_gripper_force, reply_timeout_packets=args.reply_timeout,
+        passivity=passivity, local_walls=not args.no_local_walls, on_cycle=recorder)
+    if args.health:
+        from grasplook.integrations.bridge_record import HealthServer
+
+        try:
+            health = HealthServer(bridge.status, *args.health)
+        except OSError as exc:
+            raise UsageError(f"--health: cannot listen on {args.health[0]}:{args.health[1]}: {exc.strerror}") from exc
+        print(f"bridge health on http://{args.health[0]}:{health.port}/health", flush=True)
     stop = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    timer = None
+    if args.simulate:
+        timer = threading.Timer(args.seconds or 5.0, stop.set)
+        timer.start()
     try:
         sent = bridge.run(stop, max_packets=args.count)
     finally:
         signal.signal(signal.SIGTERM, previous)
-    print(f"sent {sent} haptic packets to {host}:{port} over {transport} at {bridge.rate_hz:.0f} Hz; "
-          f"{bridge.sender.received} force replies received, {bridge.sender.rejected} rejected")
+        if timer is not None:
+            timer.cancel()
+        if health is not None:
+            health.close()
+        if stream is not None:
+            stream.close()
+    energy = bridge.passivity.status()
+    print(f"sent {sent} haptic packets from {bridge.device.name} to {host}:{port} over {transport} at "
+          f"{bridge.rate_hz:.0f} Hz; {bridge.sender.received} force replies received, {bridge.sender.rejected} "
+          f"rejected; passivity {passivity}: peak energy {max(energy['peak_energy_j']) * 1000:.2f} mJ, "
+          f"dissipated {sum(energy['dissipated_j']) * 1000:.2f} mJ")
+    if recorder is not None:
+        print(f"{recorder.rows} cycles recorded to {args.csv}")
     return 0
+
+
+def _configured_passivity(path: str | None) -> str:
+    if path is None:
+        return "controller"
+    from grasplook.config import load_settings
+
+    return load_settings(path).force_feedback.passivity
+
+
+def _omega7(args: argparse.Namespace):
+    from grasplook.integrations.haptic_bridge import Omega7
+
+    return Omega7(device_index=args.device, gravity_compensation=not args.no_gravity_compensation)
+
+
+def _simulated_device(args: argparse.Namespace):
+    import time
+
+    from grasplook.integrations.sim_device import HandParams, Motion, SimulatedHandle, SimulatedOmega7
+
+    hand = HandParams.firm() if args.hand == "firm" else HandParams.relaxed()
+    handle = SimulatedHandle(hand=hand, motion=Motion(args.motion or "floor"), left_handed=args.left_handed)
+    return SimulatedOmega7(handle, time.monotonic, rate_hz=args.rate or 1000.0)
 
 
 def _run_foxglove(args: argparse.Namespace) -> int:

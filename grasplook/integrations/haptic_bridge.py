@@ -1,8 +1,6 @@
 """`grasplook haptic-bridge`: a Force Dimension Omega.7 as GraspLook haptic packets.
 
-The device is read through the ``forcedimension-core`` bindings (``pip install
-'grasplook[haptic]'`` plus Force Dimension's SDK and udev rules), imported only here, so
-:class:`Omega7` is the only code that calls the SDK. Each cycle:
+The device (integrations/omega7.py: the SDK, the only code that calls it) is read each cycle:
 
     handle position (m, the device's own frame) ─┐
     gripper gap (m) → 0 open … 1 closed ─────────┼─> HapticPacket v1 (docs/protocol.md) ─> UDP/TCP
@@ -13,235 +11,74 @@ packet's bits (docs/protocol.md): 0 engage (dead-man), 1 trial toggle, 2 scale u
 3 scale down; which device button drives which is :class:`ButtonMap`.
 
 Force feedback: the server answers each accepted packet with a force reply (GLF1,
-docs/protocol.md) on the same socket. Each cycle the bridge applies the newest reply's
-force and gripper force through ``dhd.setForceAndGripperForce`` (the SDK adds gravity
-compensation on top), capped again by ``max_force_n``; when no reply has answered any of
-the last ``reply_timeout_packets`` packets the force is zero. With forces off
-(``gravity_compensation=False``) nothing is applied. On exit the force is zeroed and a last
-packet with the engage bit clear releases the dead-man at once.
+docs/protocol.md) on the same socket. Each cycle the bridge takes the newest reply's force
+and gripper force, passes them through the passivity controller (integrations/passivity.py:
+the energy a delayed channel would add is dissipated at the handle), adds the walls it
+renders itself from the cell's wall model (integrations/local_walls.py; UDP only), caps the
+sum by ``max_force_n`` and applies it through ``dhd.setForceAndGripperForce`` (the SDK adds
+gravity compensation on top). Replies are judged by the bridge's own clock, whatever the
+round trip: when none has *arrived* during the last ``reply_timeout_packets`` cycles, or the
+newest answers a packet sent more than ``max_reply_age_s`` ago, the reply's part is zero,
+and so are the local walls. A left-handed device (``dhd.isLeftHanded``) has its gripper
+force negated, as Force Dimension's own examples do. With forces off (``gravity_compensation=False``) nothing is
+applied. On exit the force is zeroed and a last packet with the engage bit clear releases
+the dead-man at once.
+
+Three backends share this loop: :class:`Omega7` (the SDK), the same class over faked
+bindings (the tests), and integrations/sim_device.py's simulated device and hand.
 """
 
 from __future__ import annotations
 
-import ctypes
-import importlib
 import logging
 import math
-import select
-import socket
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Callable, Protocol
 
-from grasplook.haptic.force_reply import ZERO_FORCE, ForceReply, ReplyDeframer, ReplyError
-from grasplook.haptic.force_reply import decode as decode_reply
-from grasplook.haptic.packet import (
-    BUTTON_ENGAGE,
-    BUTTON_SCALE_DOWN,
-    BUTTON_SCALE_UP,
-    BUTTON_TRIAL,
-    HapticPacket,
-    encode,
-    encode_tcp,
-)
+from grasplook.haptic.force_reply import ZERO_FORCE, ForceReply
+from grasplook.haptic.packet import BUTTON_ENGAGE, BUTTON_LOCAL_WALLS, HapticPacket
 from grasplook.haptic.tracker import seq_after
-from grasplook.integrations.errors import HapticDeviceError, MissingExtraError
+from grasplook.integrations.errors import HapticDeviceError
+from grasplook.integrations.local_walls import LocalWalls
+from grasplook.integrations.omega7 import ButtonMap, DeviceReading, Omega7, gripper_fraction
+from grasplook.integrations.packet_sender import PacketSender
+from grasplook.integrations.passivity import PortSet
+from grasplook.teleop.wall_model import WallModel
+
+__all__ = ["ButtonMap", "Cycle", "DeviceReading", "HapticBridge", "Omega7", "PacketSender", "gripper_fraction"]
 
 log = logging.getLogger("grasplook.haptic_bridge")
 
-INSTALL_HINT = ("pip install 'grasplook[haptic]' (forcedimension-core) and install Force Dimension's SDK "
-                "(libdhd/libdrd) with its udev rules; see docs/clients.md")
+
+class HapticDevice(Protocol):
+    """What the bridge needs of a device: `Omega7`, or integrations/sim_device.py's `SimulatedOmega7`."""
+
+    device_id: int | None
+    name: str
+
+    def open(self) -> None: ...
+    def rate_hz(self) -> float | None: ...
+    def read(self) -> DeviceReading: ...
+    def apply(self, force_n: tuple[float, float, float], gripper_force_n: float) -> None: ...
+    def close(self) -> None: ...
 
 
-@dataclass(frozen=True)
-class ButtonMap:
-    """Device button index (bit of ``dhd.getButtonMask``) for each packet bit; None = unused."""
+class PacketLink(Protocol):
+    """What the bridge needs of its socket: `PacketSender`, or a test's link."""
 
-    engage: int | None = 0          # the Omega.7's gripper button: hold to move the robot
-    trial: int | None = None
-    scale_up: int | None = None
-    scale_down: int | None = None
+    transport: str
+    address: tuple[str, int]
+    sent: int
+    failed: int
+    received: int
+    rejected: int
 
-    def packet_buttons(self, device_mask: int) -> int:
-        bits = 0
-        for index, bit in ((self.engage, BUTTON_ENGAGE), (self.trial, BUTTON_TRIAL),
-                           (self.scale_up, BUTTON_SCALE_UP), (self.scale_down, BUTTON_SCALE_DOWN)):
-            if index is not None and device_mask >> index & 1:
-                bits |= bit
-        return bits
-
-
-def gripper_fraction(gap_m: float, open_gap_m: float, closed_gap_m: float = 0.0) -> float:
-    """Omega.7 gripper gap (m) -> packet gripper: 0.0 fully open … 1.0 fully closed, clamped."""
-    span_m = open_gap_m - closed_gap_m
-    if not math.isfinite(gap_m) or span_m <= 0:
-        return 0.0
-    return min(1.0, max(0.0, (open_gap_m - gap_m) / span_m))
-
-
-@dataclass(frozen=True)
-class DeviceReading:
-    position_m: tuple[float, float, float]
-    gripper_gap_m: float
-    button_mask: int
-
-
-class Omega7:
-    """Thin adapter over ``forcedimension_core.dhd``: open, read, close. Not thread-safe."""
-
-    def __init__(self, *, device_index: int | None = None, gravity_compensation: bool = True,
-                 dhd: Any = None) -> None:
-        self._dhd = dhd if dhd is not None else _import_dhd()
-        self.device_index = device_index
-        self.gravity_compensation = gravity_compensation
-        self.device_id: int | None = None
-        self.name = "?"
-        self._position = [0.0, 0.0, 0.0]
-        self._gap = ctypes.c_double()
-
-    def open(self) -> None:
-        dhd = self._dhd
-        device_id = dhd.open() if self.device_index is None else dhd.openID(self.device_index)
-        if device_id < 0:
-            which = "the first device" if self.device_index is None else f"device {self.device_index}"
-            raise HapticDeviceError(f"Force Dimension: cannot open {which}: {dhd.errorGetLastStr()} "
-                                    f"(is it plugged in and powered, and are the udev rules installed?)")
-        self.device_id = device_id
-        self.name = dhd.getSystemName(device_id) or "unknown device"
-        if self.gravity_compensation:
-            self._check("enableForce", dhd.enableForce(True, device_id))
-        log.info("opened %s (id %d)", self.name, device_id)
-
-    def rate_hz(self) -> float | None:
-        """The device's communication refresh rate (``getComFreq``, kHz -> Hz), if known."""
-        khz = self._dhd.getComFreq(self.device_id)
-        return khz * 1000.0 if khz and khz > 0 else None
-
-    def read(self) -> DeviceReading:
-        dhd, device_id = self._dhd, self.device_id
-        self._check("getPosition", dhd.getPosition(self._position, device_id))
-        self._check("getGripperGap", dhd.getGripperGap(self._gap, device_id))
-        mask = dhd.getButtonMask(device_id)
-        return DeviceReading((self._position[0], self._position[1], self._position[2]),
-                             self._gap.value, int(mask))
-
-    def apply(self, force_n: tuple[float, float, float], gripper_force_n: float) -> None:
-        """Command the handle force (N, device frame) and gripper force (N); gravity compensation
-        is added by the SDK. A no-op while forces are off."""
-        if not self.gravity_compensation:
-            return
-        self._check("setForceAndGripperForce",
-                    self._dhd.setForceAndGripperForce(force_n, gripper_force_n, self.device_id))
-
-    def close(self) -> None:
-        if self.device_id is None:
-            return
-        if self.gravity_compensation:
-            self._dhd.setForceAndGripperForce(ZERO_FORCE, 0.0, self.device_id)
-            self._dhd.enableForce(False, self.device_id)
-        self._dhd.close(self.device_id)
-        self.device_id = None
-
-    def _check(self, call: str, status: int) -> None:
-        if status < 0:  # 0 or TIMEGUARD (1) mean success
-            raise HapticDeviceError(f"Force Dimension {self.name}: dhd.{call} failed: {self._dhd.errorGetLastStr()}")
-
-
-def _import_dhd() -> Any:
-    try:
-        return importlib.import_module("forcedimension_core.dhd")
-    except ImportError as exc:
-        raise MissingExtraError(f"haptic-bridge needs the Force Dimension bindings: {exc}. {INSTALL_HINT}") from exc
-    except OSError as exc:  # the bindings load libdrd when imported
-        raise MissingExtraError(f"haptic-bridge: the Force Dimension SDK library did not load: {exc}. "
-                                f"{INSTALL_HINT}") from exc
-
-
-class PacketSender:
-    """UDP datagrams, or a TCP stream with length prefixes that reconnects once a second.
-
-    `receive()` returns the force replies that have arrived on the same socket, without
-    blocking; a reply that does not decode is counted in `rejected` and never applied."""
-
-    def __init__(self, host: str, port: int, transport: str = "udp") -> None:
-        if transport not in ("udp", "tcp"):
-            raise ValueError(f"transport must be udp or tcp, got {transport!r}")
-        self.address = (host, port)
-        self.transport = transport
-        self.sent = 0
-        self.failed = 0
-        self.received = 0
-        self.rejected = 0
-        self._sock: socket.socket | None = None
-        self._retry_at = 0.0
-        self._deframer = ReplyDeframer()
-
-    def send(self, packet: HapticPacket) -> bool:
-        try:
-            if self.transport == "udp":
-                if self._sock is None:
-                    self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                    self._sock.connect(self.address)
-                self._sock.send(encode(packet))
-            else:
-                if self._sock is None:
-                    if time.monotonic() < self._retry_at:
-                        self.failed += 1
-                        return False
-                    self._sock = socket.create_connection(self.address, timeout=1.0)
-                    self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                    self._deframer = ReplyDeframer()
-                self._sock.sendall(encode_tcp(packet))
-        except OSError as exc:  # server not up yet / restarted: keep reading the device, retry
-            self.failed += 1
-            if self.failed == 1 or self.failed % 1000 == 0:
-                log.warning("haptic packets to %s:%d (%s): %s", *self.address, self.transport, exc)
-            if self.transport == "tcp":
-                self.close()
-                self._retry_at = time.monotonic() + 1.0
-            return False
-        self.sent += 1
-        return True
-
-    def receive(self) -> list[ForceReply]:
-        """The replies waiting on the socket, oldest first (never blocks)."""
-        sock = self._sock
-        if sock is None:
-            return []
-        payloads: list[bytes] = []
-        try:
-            while select.select([sock], [], [], 0.0)[0]:  # the TCP socket has a send timeout: poll first
-                data = sock.recv(4096)
-                if self.transport == "udp":
-                    payloads.append(data)
-                    continue
-                if not data:  # the server closed the stream: reconnect on the next send
-                    self.close()
-                    break
-                payloads += self._deframer.feed(data)
-        except ReplyError as exc:  # TCP framing lost: start a new connection
-            self.rejected += 1
-            log.warning("force replies from %s:%d: %s; reconnecting", *self.address, exc)
-            self.close()
-        except OSError:  # UDP: ICMP port unreachable while the server is away; TCP: reset
-            if self.transport == "tcp":
-                self.close()
-        replies = []
-        for payload in payloads:
-            try:
-                replies.append(decode_reply(payload))
-            except ReplyError as exc:
-                self.rejected += 1
-                if self.rejected == 1 or self.rejected % 1000 == 0:
-                    log.warning("force reply from %s:%d rejected: %s", *self.address, exc)
-        self.received += len(replies)
-        return replies
-
-    def close(self) -> None:
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+    def send(self, packet: HapticPacket) -> bool: ...
+    def receive(self) -> list[ForceReply]: ...
+    def take_models(self) -> list[WallModel]: ...
+    def close(self) -> None: ...
 
 
 def _cap(force_n: tuple[float, float, float], max_n: float) -> tuple[float, float, float]:
@@ -252,15 +89,26 @@ def _cap(force_n: tuple[float, float, float], max_n: float) -> tuple[float, floa
     return (force_n[0] * k, force_n[1] * k, force_n[2] * k)
 
 
+VELOCITY_FILTER_S = 0.004  # the wall damper's velocity: low-passed like the cell's (teleop/force_feedback.py)
+DEFAULT_BUTTONS = ButtonMap()
+MAX_STEP_S = 0.05          # a longer pause between cycles restarts the velocity estimate
+SENT_TIMES_KEPT = 8192     # packets whose send time is kept for their reply's age (8 s at 1 kHz)
+
+
 class HapticBridge:
     """Reads ``device``, sends one packet per cycle and applies the force replies;
-    ``run`` blocks until ``stop`` is set."""
+    ``run`` blocks until ``stop`` is set.
 
-    def __init__(self, device: Omega7, sender: PacketSender, *, buttons: ButtonMap = ButtonMap(),
+    ``passivity`` (``off`` / ``observer`` / ``controller``) acts on what the replies ask for;
+    ``local_walls`` asks the cell for its wall model and renders the walls here (UDP only);
+    ``on_cycle`` (a recorder) sees every cycle's `Cycle`."""
+
+    def __init__(self, device: HapticDevice, sender: PacketLink, *, buttons: ButtonMap = DEFAULT_BUTTONS,
                  open_gap_m: float = 0.025, closed_gap_m: float = 0.0, rate_hz: float | None = None,
                  max_rate_hz: float = 1000.0, clock: Callable[[], float] = time.monotonic,
                  force_feedback: bool = True, max_force_n: float = 10.0, max_gripper_force_n: float = 5.0,
-                 reply_timeout_packets: int = 3) -> None:
+                 reply_timeout_packets: int = 20, max_reply_age_s: float = 0.5, passivity: str = "controller",
+                 local_walls: bool = False, on_cycle: Callable[[Cycle], None] | None = None) -> None:
         self.device = device
         self.sender = sender
         self.buttons = buttons
@@ -276,40 +124,111 @@ class HapticBridge:
         self.max_force_n = max_force_n
         self.max_gripper_force_n = max_gripper_force_n
         self.reply_timeout_packets = reply_timeout_packets
+        self.max_reply_age_s = max_reply_age_s
         self.reply: ForceReply | None = None   # the newest reply received
+        self.last_reply_cycle: int | None = None   # the cycle (packet seq) in which a reply last arrived
+        self._sent_at: dict[int, float] = {}     # packet seq -> send time, for the reply's age
         self.applied: tuple[tuple[float, float, float], float] = (ZERO_FORCE, 0.0)
+        self.passivity = PortSet(passivity, max_force_n=max_force_n, max_gripper_force_n=max_gripper_force_n)
+        self.local_walls = local_walls and sender.transport == "udp"
+        self.walls = LocalWalls()
+        self.on_cycle = on_cycle
+        self.cycles = 0
+        self._engaged = False
+        self._last_t: float | None = None
+        self._last_reading: DeviceReading | None = None
+        self._velocity = ZERO_FORCE      # raw finite difference, m/s (the observer's)
+        self._velocity_filtered = ZERO_FORCE
+        self._gap_rate_m_s = 0.0
+
+    @property
+    def left_handed(self) -> bool:
+        return bool(getattr(self.device, "left_handed", False))
 
     def step(self) -> HapticPacket:
         """One cycle: read the device, send the packet, apply the newest reply; return the packet."""
         reading = self.device.read()
-        packet = HapticPacket(self.seq & 0xFFFFFFFF, self.clock(), reading.position_m,
-                              gripper_fraction(reading.gripper_gap_m, self.open_gap_m, self.closed_gap_m),
-                              self.buttons.packet_buttons(reading.button_mask))
+        now = self.clock()
+        bits = self.buttons.packet_buttons(reading.button_mask)
+        engaged = bool(bits & BUTTON_ENGAGE)
+        if self.local_walls:
+            bits |= BUTTON_LOCAL_WALLS
+        packet = HapticPacket(self.seq & 0xFFFFFFFF, now, reading.position_m,
+                              gripper_fraction(reading.gripper_gap_m, self.open_gap_m, self.closed_gap_m), bits)
         self.seq += 1
+        if engaged and not self._engaged:
+            self.walls.pressed(packet.seq)
+            self.passivity.reset()  # each engagement is a new contact episode: no stored budget
+        elif not engaged and self._engaged:
+            self.walls.released()
+        self._engaged = engaged
         self.sender.send(packet)
         self.last = packet
-        self._apply_replies(packet.seq)
+        self._sent_at[packet.seq] = now
+        self._sent_at.pop((packet.seq - SENT_TIMES_KEPT) & 0xFFFFFFFF, None)
+        dt = self._measure(reading, now)
+        self._apply_replies(packet, reading, dt)
         return packet
 
-    def _apply_replies(self, sent_seq: int) -> None:
+    def _measure(self, reading: DeviceReading, now: float) -> float:
+        """Seconds since the last cycle; updates the handle's and the gripper's velocities."""
+        last_t, last = self._last_t, self._last_reading
+        self._last_t, self._last_reading = now, reading
+        if last_t is None or last is None or not 0.0 < now - last_t <= MAX_STEP_S:
+            self._velocity = self._velocity_filtered = ZERO_FORCE
+            self._gap_rate_m_s = 0.0
+            return 0.0
+        dt = now - last_t
+        p, q = reading.position_m, last.position_m
+        raw = ((p[0] - q[0]) / dt, (p[1] - q[1]) / dt, (p[2] - q[2]) / dt)
+        a = dt / (VELOCITY_FILTER_S + dt)
+        f = self._velocity_filtered
+        self._velocity = raw
+        self._velocity_filtered = (f[0] + a * (raw[0] - f[0]), f[1] + a * (raw[1] - f[1]), f[2] + a * (raw[2] - f[2]))
+        self._gap_rate_m_s = (reading.gripper_gap_m - last.gripper_gap_m) / dt
+        return dt
+
+    def _apply_replies(self, packet: HapticPacket, reading: DeviceReading, dt: float) -> None:
+        sent_seq = packet.seq
         for received in self.sender.receive():
             if seq_after(received.seq, sent_seq):
                 continue  # answers a packet not sent yet: not ours
+            self.last_reply_cycle = sent_seq
             if self.reply is None or seq_after(received.seq, self.reply.seq):
                 self.reply = received
-        force, gripper = ZERO_FORCE, 0.0
+        for model in self.sender.take_models():
+            self.walls.offer(model, sent_seq)
+        channel, gripper = ZERO_FORCE, 0.0
         reply = self.reply
-        if (self.force_feedback and reply is not None
-                and (sent_seq - reply.seq) & 0xFFFFFFFF <= self.reply_timeout_packets):
-            force = _cap(reply.force_n, self.max_force_n)
+        fresh = False
+        if reply is not None and self.last_reply_cycle is not None:
+            sent_at = self._sent_at.get(reply.seq)
+            fresh = ((sent_seq - self.last_reply_cycle) & 0xFFFFFFFF <= self.reply_timeout_packets
+                     and sent_at is not None and packet.t_s - sent_at <= self.max_reply_age_s)
+        if self.force_feedback and fresh and reply is not None:
+            channel = _cap(reply.force_n, self.max_force_n)
             gripper = max(-self.max_gripper_force_n, min(self.max_gripper_force_n, reply.gripper_force_n))
+        if dt > 0.0:  # the channel's part through the observer / controller
+            channel, gripper = self.passivity.step(channel, self._velocity, gripper, self._gap_rate_m_s, dt)
+        local = ZERO_FORCE
+        if self.force_feedback and self.local_walls:
+            local = self.walls.force(reading.position_m, self._velocity_filtered, dt,
+                                     cell_engaged=bool(fresh and reply is not None and reply.engaged and self._engaged))
+        force = _cap((channel[0] + local[0], channel[1] + local[1], channel[2] + local[2]), self.max_force_n)
+        gripper = max(-self.max_gripper_force_n, min(self.max_gripper_force_n, gripper))
         self.applied = (force, gripper)
-        self.device.apply(force, gripper)
+        self.device.apply(force, -gripper if self.left_handed else gripper)
+        self.cycles += 1
+        if self.on_cycle is not None:
+            self.on_cycle(Cycle(packet.t_s, reading, self._velocity, force, gripper, channel, local,
+                                self.passivity.energy_j, self.passivity.damping_n_s_m))
 
     def release(self) -> None:
         """Zero the force, then send the last position with every button clear: the robot stops
         following now."""
         self.applied = (ZERO_FORCE, 0.0)
+        self.walls.released()
+        self._engaged = False
         if self.device.device_id is not None:
             try:
                 self.device.apply(ZERO_FORCE, 0.0)
@@ -320,14 +239,27 @@ class HapticBridge:
             self.seq += 1
             self.sender.send(packet)
 
+    def status(self) -> dict:
+        """The bridge's `/health`: device, link counters, passivity, local walls."""
+        return {"device": self.device.name, "left_handed": self.left_handed, "rate_hz": self.rate_hz,
+                "cycles": self.cycles, "engaged": self._engaged,
+                "link": {"address": f"{self.sender.address[0]}:{self.sender.address[1]}",
+                         "transport": self.sender.transport, "sent": self.sender.sent, "failed": self.sender.failed,
+                         "replies": self.sender.received, "rejected": self.sender.rejected,
+                         "last_reply_seq": None if self.reply is None else self.reply.seq},
+                "applied": {"force_n": [round(c, 4) for c in self.applied[0]], "gripper_n": round(self.applied[1], 4)},
+                "passivity": self.passivity.status(),
+                "local_walls": {"enabled": self.local_walls, **self.walls.status()}}
+
     def run(self, stop: threading.Event, max_packets: int | None = None) -> int:
         """Open the device, stream until ``stop`` (or ``max_packets``), release, close; return packets sent."""
         self.device.open()
         try:
             device_hz = self.device.rate_hz()
             self.rate_hz = min(self.max_rate_hz, self.requested_rate_hz or device_hz or self.max_rate_hz)
-            log.info("streaming %s at %.0f Hz to %s:%d over %s", self.device.name, self.rate_hz,
-                     *self.sender.address, self.sender.transport)
+            log.info("streaming %s at %.0f Hz to %s:%d over %s (passivity %s, local walls %s)", self.device.name,
+                     self.rate_hz, *self.sender.address, self.sender.transport, self.passivity.mode,
+                     "on" if self.local_walls else "off")
             period_s = 1.0 / self.rate_hz
             next_s = time.monotonic()
             count = 0
@@ -348,3 +280,18 @@ class HapticBridge:
             self.release()  # also when the device failed: drop the dead-man now, not at staleness
             self.device.close()
             self.sender.close()
+
+
+@dataclass(frozen=True, slots=True)
+class Cycle:
+    """One device cycle as the recorder sees it (haptic frame; N, m, m/s, J, N·s/m)."""
+
+    t_s: float
+    reading: DeviceReading
+    velocity_m_s: tuple[float, float, float]
+    force_n: tuple[float, float, float]           # commanded to the device (before its servo delay)
+    gripper_n: float                              # positive resists closing (before the handedness sign)
+    channel_n: tuple[float, float, float]         # the replies' part after the passivity controller
+    local_n: tuple[float, float, float]           # the walls rendered here
+    energy_j: tuple[float, float, float, float]   # observer: x, y, z, gripper (<= 0 passive)
+    damping_n_s_m: tuple[float, float, float, float]

@@ -54,6 +54,7 @@ class ForceInputs:
     gripper_command: float = 0.0    # operator's squeeze, closed fraction 0…1
     gripper_position: float | None = None  # the gripper's reported position, closed fraction
     gripper_object: bool = False    # the gripper reports an object held
+    local_walls: bool = False       # the sender renders the walls itself (teleop/wall_model.py): leave them out
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,7 +121,7 @@ class ForceRenderer:
         to_haptic = (inputs.haptic2base_rotation, inputs.scale, inputs.locks)
 
         wall = ZERO
-        if s.workspace.enabled and inputs.raw_target_base_m is not None:
+        if s.workspace.enabled and inputs.raw_target_base_m is not None and not inputs.local_walls:
             depth_base = penetration_base(self.workspace, inputs.raw_target_base_m)
             if depth_base != ZERO:
                 depth_haptic = base_to_haptic(depth_base, *to_haptic)

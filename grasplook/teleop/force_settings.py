@@ -6,6 +6,8 @@ key names (N, N/m, N·s/m, s). docs/safety.md says how the limits interact.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 # The Omega.7 renders at most 12 N of translational force; every cap here stays below it.
@@ -41,6 +43,8 @@ class ForceFeedbackSettings(_Section):
     max_force_n: float = Field(8.0, gt=0.0, lt=DEVICE_MAX_FORCE_N)
     max_gripper_force_n: float = Field(3.0, gt=0.0, lt=DEVICE_MAX_FORCE_N)
     ramp_s: float = Field(0.2, gt=0.0, le=5.0)
+    # the operator's side: the haptic bridge's passivity observer/controller (integrations/passivity.py)
+    passivity: Literal["off", "observer", "controller"] = "controller"
     workspace: WallSettings = WallSettings()
     following: FollowingSettings = FollowingSettings()
     grasp: GraspSettings = GraspSettings()

@@ -16,7 +16,15 @@ import types
 import pytest
 
 from grasplook.cli import main
-from grasplook.haptic.packet import BUTTON_ENGAGE, BUTTON_SCALE_UP, BUTTON_TRIAL, PACKET_SIZE, TcpDeframer, decode
+from grasplook.haptic.packet import (
+    BUTTON_ENGAGE,
+    BUTTON_LOCAL_WALLS,
+    BUTTON_SCALE_UP,
+    BUTTON_TRIAL,
+    PACKET_SIZE,
+    TcpDeframer,
+    decode,
+)
 from grasplook.integrations.haptic_bridge import ButtonMap, HapticBridge, Omega7, PacketSender, gripper_fraction
 
 
@@ -134,7 +142,8 @@ def test_cli_streams_packets_over_udp(fake_dhd, udp_receiver, capsys):
     assert [p.seq for p in packets] == list(range(9))
     assert packets[2].position_m == pytest.approx((0.002, -0.004, 0.05))
     assert packets[0].gripper == 0.0 and packets[5].gripper == pytest.approx(0.2)
-    assert [p.buttons for p in packets[:8]] == [0, 0, 0, 1, 1, 1 | BUTTON_TRIAL, 1, 1]
+    assert [p.buttons & ~BUTTON_LOCAL_WALLS for p in packets[:8]] == [0, 0, 0, 1, 1, 1 | BUTTON_TRIAL, 1, 1]
+    assert all(p.buttons & BUTTON_LOCAL_WALLS for p in packets[:8])  # UDP: the walls are rendered here
     assert packets[8].buttons == 0 and packets[8].position_m == packets[7].position_m
     assert all(b.t_s > a.t_s for a, b in zip(packets, packets[1:]))
     # gravity compensation: forces on, zero force each cycle (nobody replies), forces off, then close
@@ -299,7 +308,7 @@ def run_steps(bridge, n: int, wait_s: float = 0.01) -> None:
 def test_replies_are_applied_through_set_force_and_gripper_force(fake_dhd, transport):
     server = ReplyingServer(transport)
     try:
-        bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port, transport))
+        bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port, transport), passivity="off")
         bridge.device.open()
         run_steps(bridge, 6)
         forces = applied_forces(fake_dhd)
@@ -319,7 +328,7 @@ def test_force_is_capped_by_the_bridge(fake_dhd):
     server = ReplyingServer()
     try:
         bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port), max_force_n=2.0,
-                              max_gripper_force_n=0.25)
+                              max_gripper_force_n=0.25, passivity="off")
         bridge.device.open()
         run_steps(bridge, 6)
         force, gripper = applied_forces(fake_dhd)[-1]
@@ -332,18 +341,22 @@ def test_force_is_capped_by_the_bridge(fake_dhd):
 def test_no_reply_for_a_few_packets_zeroes_the_force(fake_dhd):
     server = ReplyingServer()
     try:
-        bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port), reply_timeout_packets=3)
+        bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port), reply_timeout_packets=3,
+                              passivity="off")
         bridge.device.open()
         run_steps(bridge, 5)
         assert applied_forces(fake_dhd)[-1][0] != (0.0, 0.0, 0.0)
         server.replying = False
         run_steps(bridge, 6)
         forces = [f for f, _ in applied_forces(fake_dhd)[-6:]]
-        last_answered = bridge.reply.seq
-        # still the last force while the newest reply is at most 3 packets old, then zero
+        last_arrival = bridge.last_reply_cycle
+        # still the last force while a reply arrived within the last 3 cycles (the bridge's own
+        # clock, whatever the round trip), then zero
         for step_seq, force in zip(range(5, 11), forces):
-            if step_seq - last_answered > 3:
+            if step_seq - last_arrival > 3:
                 assert force == (0.0, 0.0, 0.0), (step_seq, force)
+            else:
+                assert force != (0.0, 0.0, 0.0), (step_seq, force)
         assert forces[-1] == (0.0, 0.0, 0.0) and forces[0] != (0.0, 0.0, 0.0)
     finally:
         server.close()
@@ -354,7 +367,7 @@ def test_bad_replies_are_counted_and_never_applied(fake_dhd):
 
     server = ReplyingServer()
     try:
-        bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port))
+        bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port), passivity="off")
         bridge.device.open()
         run_steps(bridge, 2)
         # a NaN force and a wrong magic, both claiming to answer a later packet
@@ -382,3 +395,105 @@ def test_no_force_feedback_applies_zero_and_release_zeroes(fake_dhd):
         assert applied_forces(fake_dhd)[-1] == ((0.0, 0.0, 0.0), 0.0)
     finally:
         server.close()
+
+
+# --- handedness, passivity, local walls, recording ----------------------------------------------------------
+
+@pytest.mark.parametrize("left_handed", [False, True])
+def test_the_gripper_force_is_negated_on_a_left_handed_device(fake_dhd, left_handed):
+    fake_dhd.isLeftHanded = lambda ID=-1: left_handed
+    server = ReplyingServer()  # gripper force 0.5 N, positive: resists closing
+    try:
+        bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port), passivity="off")
+        bridge.device.open()
+        assert bridge.left_handed is left_handed and bridge.status()["left_handed"] is left_handed
+        run_steps(bridge, 4)
+        grippers = [g for _, g in applied_forces(fake_dhd)[1:]]
+        assert grippers and all(g == (-0.5 if left_handed else 0.5) for g in grippers)
+        assert bridge.applied[1] == 0.5   # what the hand feels is the same: resisting the squeeze
+    finally:
+        server.close()
+
+
+def test_bindings_without_is_left_handed_are_taken_as_right_handed(fake_dhd, caplog):
+    device = Omega7()
+    device.open()
+    assert device.left_handed is False and "no isLeftHanded" in caplog.text
+
+
+def test_the_controller_takes_back_what_an_active_reply_puts_in(fake_dhd):
+    """The fake handle moves +x at 1 mm a cycle and the replies push +x ever harder: an
+    active channel. The controller brakes it; the observer alone reports it."""
+    server = ReplyingServer()
+    try:
+        observed = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port), passivity="observer")
+        observed.device.open()
+        run_steps(observed, 8)
+        plain = [f[0] for f, _ in applied_forces(fake_dhd)[1:]]
+        assert observed.passivity.energy_j[0] > 0.0 and observed.status()["passivity"]["dissipated_j"][0] == 0.0
+        fake_dhd.calls.clear()
+        fake_dhd.reads = 0
+        controlled = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port), passivity="controller")
+        controlled.device.open()
+        run_steps(controlled, 8)
+        braked = [f[0] for f, _ in applied_forces(fake_dhd)[2:]]
+        assert all(b < p for b, p in zip(braked, plain[1:]))
+        status = controlled.status()["passivity"]
+        assert status["mode"] == "controller" and status["dissipated_j"][0] > 0.0
+        assert status["energy_j"][0] <= 1e-9
+    finally:
+        server.close()
+
+
+def test_health_serves_the_bridge_status(fake_dhd):
+    import json
+    import urllib.request
+
+    from grasplook.integrations.bridge_record import HealthServer
+
+    server = ReplyingServer()
+    bridge = HapticBridge(Omega7(), PacketSender("127.0.0.1", server.port))
+    health = HealthServer(bridge.status)
+    try:
+        bridge.device.open()
+        run_steps(bridge, 3)
+        with urllib.request.urlopen(f"http://127.0.0.1:{health.port}/health", timeout=5) as response:
+            body = json.loads(response.read())
+        assert body["cycles"] == 3 and body["passivity"]["mode"] == "controller"
+        assert len(body["passivity"]["energy_j"]) == 4 and body["link"]["replies"] >= 2
+        with pytest.raises(urllib.error.HTTPError):
+            urllib.request.urlopen(f"http://127.0.0.1:{health.port}/other", timeout=5)
+    finally:
+        health.close()
+        server.close()
+
+
+def test_cli_simulate_records_one_row_per_cycle(tmp_path, capsys):
+    from grasplook.integrations.bridge_record import HEADER
+
+    server = ReplyingServer()
+    csv_path = tmp_path / "sim.csv"
+    try:
+        status = main(["haptic-bridge", "--simulate", "--motion", "floor", "--seconds", "0.3", "--rate", "500",
+                       "--csv", str(csv_path), "--passivity", "observer", "--udp", f"127.0.0.1:{server.port}"])
+    finally:
+        server.close()
+    assert status == 0
+    lines = csv_path.read_text().splitlines()
+    assert lines[0].split(",")[:10] == ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
+                                        "fx_n", "fy_n", "fz_n"]
+    assert lines[0] == ",".join(HEADER)
+    rows = [[float(v) for v in line.split(",")] for line in lines[1:]]
+    assert 100 <= len(rows) <= 160                  # 0.3 s at 500 Hz, give or take a loaded machine
+    assert rows[-1][3] < rows[0][3] - 0.005         # the hand went down (5 cm/s for 0.3 s)
+    assert max(row[7] for row in rows) > 1.0        # the replies' force (seq N) reached the handle
+    assert server.seen and "simulated omega.7" in capsys.readouterr().out
+
+
+def test_cli_simulate_refuses_a_bad_motion_and_passivity(capsys):
+    with pytest.raises(SystemExit):
+        main(["haptic-bridge", "--simulate", "--motion", "dance"])
+    with pytest.raises(SystemExit):
+        main(["haptic-bridge", "--simulate", "--passivity", "wave"])
+    assert main(["haptic-bridge", "--motion", "floor"]) == 2
+    assert "--simulate" in capsys.readouterr().err
