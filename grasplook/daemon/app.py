@@ -154,10 +154,9 @@ class Application:
         self.force = ForceLink(ForceRenderer(s.force_feedback, self.workspace), control=self.control,
                                mapper=self.mapper, haptic2base_rotation=s.mapping.haptic2base_rotation,
                                tool_position_at=self.tcp.position_m, robot=self.robot, gripper=self.gripper)
-        h = s.haptic
-        self.haptic = HapticInput(self.tracker, udp_host=h.udp_host, udp_port=h.udp_port, tcp_host=h.tcp_host,
-                                  tcp_port=h.tcp_port, allowed_sources=h.allowed_sources, on_sample=self._on_haptic,
-                                  side_message=self.force.wall_model_datagram)
+        self.haptic = HapticInput(self.tracker, udp_host=s.haptic.udp_host, udp_port=s.haptic.udp_port,
+                                  tcp_host=s.haptic.tcp_host, tcp_port=s.haptic.tcp_port, on_sample=self._on_haptic,
+                                  allowed_sources=s.haptic.allowed_sources, side_message=self.force.wall_model_datagram)
         self._build_perception()
         self._build_video()
         self.registry = make_registry(self)
