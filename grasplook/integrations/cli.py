@@ -57,8 +57,8 @@ def add_commands(subparsers) -> None:
                         help="cap on the applied handle force, newtons, below the Omega.7's 12 (default 10)")
     haptic.add_argument("--max-gripper-force", type=float, default=5.0, metavar="N",
                         help="cap on the applied gripper force, newtons (default 5)")
-    haptic.add_argument("--reply-timeout", type=int, default=20, metavar="PACKETS",
-                        help="zero the force when no reply has arrived for this many cycles (default 20)")
+    haptic.add_argument("--reply-timeout", type=int, default=50, metavar="PACKETS",
+                        help="zero the replies' force when none has arrived for this many cycles (default 50)")
     haptic.add_argument("--count", type=int, default=None, metavar="N",
                         help="stop after N packets (default: run until Ctrl-C)")
     haptic.add_argument("--config", default=None, metavar="FILE",

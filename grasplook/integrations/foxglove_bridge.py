@@ -1,8 +1,9 @@
 """`grasplook foxglove`: the twin, republished over the Foxglove WebSocket protocol.
 
 A twin client (grasplook.twin.client) reads ``hello``/``state`` (and camera JPEGs with
-``camera=True``); a ``foxglove-sdk`` server (``pip install 'grasplook[foxglove]'``)
-publishes them for the Foxglove app ("Open connection" → ``ws://127.0.0.1:8766``):
+``camera=True``), in the compact encoding (``grasplook.msgpack``) where the server has it; a
+``foxglove-sdk`` server (``pip install 'grasplook[foxglove]'``) publishes them for the Foxglove app
+("Open connection" → ``ws://127.0.0.1:8766``):
 
 | topic | schema | from |
 |---|---|---|
@@ -127,8 +128,9 @@ class FoxgloveBridge:
     """Twin client in, Foxglove WebSocket server out. ``port`` is the bound port once started."""
 
     def __init__(self, twin_url: str, *, host: str = "127.0.0.1", port: int = 8766, camera: bool = False,
-                 mcap_path: str | None = None, reconnect_s: float = 1.0) -> None:
+                 mcap_path: str | None = None, reconnect_s: float = 1.0, encoding: str = "msgpack") -> None:
         self.twin_url = twin_url
+        self.encoding = encoding  # the twin's: "msgpack" (compact, JSON where the server has none) or "json"
         self.host = host
         self.port = port
         self.camera = camera
@@ -191,7 +193,7 @@ class FoxgloveBridge:
         self.started.set()
         try:
             while True:
-                client = TwinClient(self.twin_url)
+                client = TwinClient(self.twin_url, encoding=self.encoding)
                 try:
                     hello = await client.connect()
                     if self.camera:

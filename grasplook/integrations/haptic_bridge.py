@@ -18,11 +18,13 @@ renders itself from the cell's wall model (integrations/local_walls.py; UDP only
 sum by ``max_force_n`` and applies it through ``dhd.setForceAndGripperForce`` (the SDK adds
 gravity compensation on top). Replies are judged by the bridge's own clock, whatever the
 round trip: when none has *arrived* during the last ``reply_timeout_packets`` cycles, or the
-newest answers a packet sent more than ``max_reply_age_s`` ago, the reply's part is zero,
-and so are the local walls. A left-handed device (``dhd.isLeftHanded``) has its gripper
-force negated, as Force Dimension's own examples do. With forces off (``gravity_compensation=False``) nothing is
-applied. On exit the force is zeroed and a last packet with the engage bit clear releases
-the dead-man at once.
+newest answers a packet sent more than ``max_reply_age_s`` ago, the reply's part is zero.
+The local walls (passive, computed here) last while the newest reply says the cell is
+engaged and one arrived within ``max_reply_age_s``, so a jittery link's gaps do not drop
+the floor from under the hand; they go at once with the engage button. A left-handed device
+(``dhd.isLeftHanded``) has its gripper force negated, as Force Dimension's own examples do.
+With forces off (``gravity_compensation=False``) nothing is applied. On exit the force is
+zeroed and a last packet with the engage bit clear releases the dead-man at once.
 
 Three backends share this loop: :class:`Omega7` (the SDK), the same class over faked
 bindings (the tests), and integrations/sim_device.py's simulated device and hand.
@@ -107,7 +109,7 @@ class HapticBridge:
                  open_gap_m: float = 0.025, closed_gap_m: float = 0.0, rate_hz: float | None = None,
                  max_rate_hz: float = 1000.0, clock: Callable[[], float] = time.monotonic,
                  force_feedback: bool = True, max_force_n: float = 10.0, max_gripper_force_n: float = 5.0,
-                 reply_timeout_packets: int = 20, max_reply_age_s: float = 0.5, passivity: str = "controller",
+                 reply_timeout_packets: int = 50, max_reply_age_s: float = 0.5, passivity: str = "controller",
                  local_walls: bool = False, on_cycle: Callable[[Cycle], None] | None = None) -> None:
         self.device = device
         self.sender = sender
@@ -200,11 +202,12 @@ class HapticBridge:
             self.walls.offer(model, sent_seq)
         channel, gripper = ZERO_FORCE, 0.0
         reply = self.reply
-        fresh = False
+        fresh = walls_live = False
         if reply is not None and self.last_reply_cycle is not None:
             sent_at = self._sent_at.get(reply.seq)
-            fresh = ((sent_seq - self.last_reply_cycle) & 0xFFFFFFFF <= self.reply_timeout_packets
-                     and sent_at is not None and packet.t_s - sent_at <= self.max_reply_age_s)
+            young = sent_at is not None and packet.t_s - sent_at <= self.max_reply_age_s
+            fresh = young and (sent_seq - self.last_reply_cycle) & 0xFFFFFFFF <= self.reply_timeout_packets
+            walls_live = young and reply.engaged and self._engaged
         if self.force_feedback and fresh and reply is not None:
             channel = _cap(reply.force_n, self.max_force_n)
             gripper = max(-self.max_gripper_force_n, min(self.max_gripper_force_n, reply.gripper_force_n))
@@ -212,8 +215,7 @@ class HapticBridge:
             channel, gripper = self.passivity.step(channel, self._velocity, gripper, self._gap_rate_m_s, dt)
         local = ZERO_FORCE
         if self.force_feedback and self.local_walls:
-            local = self.walls.force(reading.position_m, self._velocity_filtered, dt,
-                                     cell_engaged=bool(fresh and reply is not None and reply.engaged and self._engaged))
+            local = self.walls.force(reading.position_m, self._velocity_filtered, dt, cell_engaged=walls_live)
         force = _cap((channel[0] + local[0], channel[1] + local[1], channel[2] + local[2]), self.max_force_n)
         gripper = max(-self.max_gripper_force_n, min(self.max_gripper_force_n, gripper))
         self.applied = (force, gripper)

@@ -34,7 +34,9 @@ The model, per translational axis of the haptic frame (m, m/s, N)::
 Integrated with semi-implicit Euler at `substep_hz` (8 kHz by default, ≥ 4 kHz); the force
 the device is told applies after `servo_delay_s` (one 1 kHz servo cycle), held in between.
 
-The script (`Motion`) moves the hand's set-point and holds the engage button: ``floor`` goes
+The script (`Motion`) moves the hand's set-point and works the engage button — released for
+the first `press_at_s` (the cell engages on a press, never on a button already held), then
+held: ``floor`` goes
 down at 5 cm/s until the hand feels more than 0.5 N, then 1.5 cm further, and holds;
 ``wall`` presses the same way and then sweeps 4 cm sideways and back along the floor;
 ``grasp`` closes the fingers over 1 s and holds. No I/O and no clocks here: `advance(dt)`
@@ -99,6 +101,7 @@ class Motion:
     sweep_speed_m_s: float = 0.03
     grasp_s: float = 1.0             # `grasp`: time to close the fingers
     start_m: Vec3 = (0.0, 0.0, 0.0)
+    press_at_s: float = 0.2          # the engage button is pressed this long after the start
     contact_at_s: float | None = None
     contact_z_m: float | None = None
 
@@ -106,18 +109,24 @@ class Motion:
         if self.kind not in MOTIONS:
             raise ValueError(f"motion must be one of {MOTIONS}, got {self.kind!r}")
 
+    def engaged(self, t_s: float) -> bool:
+        return t_s >= self.press_at_s
+
     def setpoint(self, t_s: float, felt_n: Vec3) -> tuple[Vec3, Vec3, float]:
         """(position, velocity, gripper gap) the hand aims for at ``t_s``, given the force it feels."""
         x0, y0, z0 = self.start_m
+        if t_s < self.press_at_s:
+            return self.start_m, (0.0, 0.0, 0.0), GRIPPER_OPEN_M
+        t_s -= self.press_at_s
         if self.kind == "grasp":
             gap = GRIPPER_OPEN_M * max(0.0, 1.0 - t_s / self.grasp_s)
             return self.start_m, (0.0, 0.0, 0.0), gap
         if self.contact_at_s is None and abs(felt_n[2]) > self.contact_n and t_s > 0.0:
-            self.contact_at_s = t_s
+            self.contact_at_s = t_s + self.press_at_s
             self.contact_z_m = z0 - self.speed_m_s * t_s
         if self.contact_at_s is None or self.contact_z_m is None:
             return (x0, y0, z0 - self.speed_m_s * t_s), (0.0, 0.0, -self.speed_m_s), GRIPPER_OPEN_M
-        since = t_s - self.contact_at_s
+        since = t_s + self.press_at_s - self.contact_at_s
         z_goal = self.contact_z_m - self.press_m
         z = max(z_goal, self.contact_z_m - self.speed_m_s * since)
         vz = -self.speed_m_s if z > z_goal else 0.0
@@ -236,8 +245,8 @@ class SimulatedOmega7:
 
     Each `read` first advances the simulation to ``clock()`` (at most ``max_gap_s`` at once:
     after a longer pause of the caller the simulation pauses too rather than jumping), then
-    reports the handle as the SDK would. The engage button (device button 0) is held while the
-    motion runs."""
+    reports the handle as the SDK would; the engage button is device button 0, as the script
+    works it."""
 
     def __init__(self, handle: SimulatedHandle, clock, *, rate_hz: float = 1000.0, max_gap_s: float = 0.05) -> None:
         self.handle = handle
@@ -263,7 +272,7 @@ class SimulatedOmega7:
             self.handle.advance(min(now - self._last_s, self.max_gap_s))
         self._last_s = now
         h = self.handle
-        return DeviceReading(h.position_m, h.gap_m, 0b1)
+        return DeviceReading(h.position_m, h.gap_m, 0b1 if h.motion.engaged(h.t_s) else 0)
 
     def apply(self, force_n: Vec3, gripper_force_n: float) -> None:
         self.handle.command(force_n, gripper_force_n)

@@ -485,7 +485,7 @@ def test_cli_simulate_records_one_row_per_cycle(tmp_path, capsys):
     assert lines[0] == ",".join(HEADER)
     rows = [[float(v) for v in line.split(",")] for line in lines[1:]]
     assert 100 <= len(rows) <= 160                  # 0.3 s at 500 Hz, give or take a loaded machine
-    assert rows[-1][3] < rows[0][3] - 0.005         # the hand went down (5 cm/s for 0.3 s)
+    assert rows[-1][3] < rows[0][3] - 0.002         # the hand pressed at 0.2 s and went down at 5 cm/s
     assert max(row[7] for row in rows) > 1.0        # the replies' force (seq N) reached the handle
     assert server.seen and "simulated omega.7" in capsys.readouterr().out
 
