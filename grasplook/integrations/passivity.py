@@ -13,11 +13,16 @@ dissipates exactly the excess:
 
 per translational axis and for the gripper (each a port of its own, so the sum is passive
 too). **E ≤ 0 is passive** (the channel has absorbed at least what it returned); ``E > 0``
-is energy the channel made up. The damper is capped at ``max_damping_n_s_m`` (the device
-cannot render a stiffer damper than its servo loop and the hand's mass allow; Colgate &
-Schenkel: a sampled damper needs b < 2·m/T) and by the force left under the device's cap,
-so what the cap leaves undissipated stays in E and is taken back on the next cycles. Below
-``min_speed_m_s`` no damper is added (α would be unbounded), as in sai2's POPC.
+is energy the channel made up. The damper is capped at ``max_damping_n_s_m`` (0.9 × 2·m/T,
+the discrete limit for the device's mass at its rate, as sai2's POPC caps at 0.9 × the
+device's maximum) and by the force cap — reducing the force is always allowed, pushing it
+past ±cap never — so what the caps leave undissipated stays in E and is taken back on the
+next cycles. Below ``min_speed_m_s`` no damper is added (α would be unbounded), as in sai2.
+
+Energy the channel absorbed is a budget only for a while: the controller acts on
+``control_energy_j``, E with its negative part forgotten over ``forget_s`` (an oscillation
+must not be paid for by the energy the hand spent pressing in a second ago), while
+``energy_j`` keeps the whole sum — the observer's figure, the one reported.
 
 `Port` is one axis; `PortSet` the three axes and the gripper, as the bridge uses it.
 """
@@ -29,9 +34,9 @@ from dataclasses import dataclass, field
 
 MODES = ("off", "observer", "controller")
 MIN_SPEED_M_S = 1e-4         # below this the damper is not added (sai2-primitives' velocity floor)
-MAX_DAMPING_N_S_M = 360.0     # handle axes; the discrete limit 2·m/T is 400 N·s/m for 0.2 kg at 1 kHz
+MAX_DAMPING_N_S_M = 360.0     # handle axes: 0.9 × 2·m/T, m = 0.2 kg at T = 1 ms
 MAX_GRIPPER_DAMPING_N_S_M = 20.0
-FORGET_S = 0.2
+FORGET_S = 0.2              # the controller forgets absorbed energy over this (s)
 
 
 @dataclass(slots=True)
