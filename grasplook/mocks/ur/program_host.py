@@ -7,23 +7,52 @@ log and sent to every script-port client as a primary-interface robot message.
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import Callable, Protocol, Sequence
 
 from grasplook.io.ur import primary_messages as pm
 from grasplook.io.ur.rtde_fields import RobotMode, RuntimeState, SafetyMode
 from grasplook.mocks.ur.urscript import ProgramRun, URScriptCompileError, compile_program
 from grasplook.mocks.ur.urscript_ast import ProgramAst
 
-if TYPE_CHECKING:
-    from grasplook.mocks.ur.arm import MockArm
-
 log = logging.getLogger(__name__)
 
 
-class ProgramHost:
-    """The ``urscript.Controller`` a program sees, bound to one ``MockArm``."""
+class Arm(Protocol):
+    """What a program reaches of the arm (``mocks.ur.arm.MockArm`` is the one): its modes, the
+    RTDE registers, the joints and motion, its log. Named here so that this module does not
+    import the arm that owns it."""
 
-    def __init__(self, arm: "MockArm") -> None:
+    cycle_s: float
+    t_s: float
+    robot_mode: RobotMode
+    safety_mode: SafetyMode
+    runtime_state: RuntimeState
+    input_int: list[int]
+    input_double: list[float]
+    input_bits: list[bool]
+    output_int: list[int]
+    output_double: list[float]
+    output_bits: list[bool]
+
+    @property
+    def max_accel_rad_s2(self) -> Sequence[float]: ...
+    @property
+    def program_running(self) -> bool: ...
+    @property
+    def q_rad(self) -> Sequence[float]: ...
+    @property
+    def stopping(self) -> bool: ...
+    def servoj(self, q_rad: Sequence[float], lookahead_s: float, gain: float) -> None: ...
+    def stopj(self, accel_rad_s2: float) -> None: ...
+    def write_log(self, text: str) -> None: ...
+    def _event(self, kind: str, detail: str = "") -> None: ...
+    def _begin_stop(self, accel_rad_s2: float) -> None: ...
+
+
+class ProgramHost:
+    """The ``urscript.Controller`` a program sees, bound to one arm (``MockArm``)."""
+
+    def __init__(self, arm: Arm) -> None:
         self.arm = arm
         self.cycle_s = arm.cycle_s
         self.name = ""
