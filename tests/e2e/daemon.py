@@ -25,6 +25,7 @@ from grasplook.haptic.force_reply import ReplyError
 from grasplook.haptic.force_reply import decode as decode_reply
 from grasplook.haptic.packet import BUTTON_ENGAGE, HapticPacket, encode
 from grasplook.io.ur.rtde_client import RtdeClient
+from grasplook.mocks.haptic.operator import OperatorHand
 
 EPHEMERAL = {
     "GRASPLOOK_TWIN__PORT": "0", "GRASPLOOK_HAPTIC__UDP_PORT": "0", "GRASPLOOK_HAPTIC__TCP_PORT": "0",
@@ -178,15 +179,12 @@ class JointWatcher:
 class HapticSender:
     """Sends haptic packets over UDP like a haptic device would, and reads the force replies.
 
-    With ``carry_on`` (a callable: may the operator go on after this disengage?), a press
-    the server stops honouring in the middle of :meth:`play` (a host stall disengaged it) is
-    let go for ~50 ms and pressed again, as an operator does. In clutch mode (``clutch``) the
-    handle's travel while disengaged is then added back, ramped in, so the arm still ends
-    where the script sends it: an operator watching the arm would make up the lost ground."""
-
-    REGRIP_RELEASE_S = 0.05
-    REGRIP_RETRY_S = 0.25
-    CATCH_UP_S = 0.2
+    The dead-man is worked by an `OperatorHand` (grasplook/mocks/haptic/operator.py, where the
+    rules are stated): with ``carry_on`` (a callable: may the operator go on after this
+    disengage?) a press the server stops honouring in the middle of :meth:`play` is let go and
+    pressed again; in clutch mode (``clutch``) the travel lost meanwhile is made up, ramped in,
+    so the arm still ends where the script sends it. Without ``carry_on`` the hand never lets
+    go. ``hand.may_carry_on = False`` before a stop of the test's own."""
 
     def __init__(self, address: tuple[str, int], carry_on: Callable[[], bool] | None = None,
                  clutch: bool | Callable[[], bool] = True) -> None:
@@ -194,38 +192,27 @@ class HapticSender:
         self.sock.connect(address)
         self.sock.setblocking(False)
         self.seq = 0
-        self.carry_on = carry_on
-        self.clutch = clutch
-        self.engaged = False          # the newest reply's engaged flag
-        self.followed = False         # engaged since the script last let go of the button
-        self.re_engages = 0
-        self._raw: dict[int, tuple] = {}  # seq → the script's position, for the replies
-        self._engaged_raw: tuple | None = None  # the script's position of the newest packet answered engaged
-        self._offset = (0.0, 0.0, 0.0)  # added to the script's positions (clutch make-up)
-        self._pending: tuple | None = None  # make-up not yet ramped in: (start offset, end offset, t0)
-        self._releasing_until = 0.0
-        self._lost_from: tuple | None = None  # the script's position where the server stopped following
+        self.hand = OperatorHand(carry_on=carry_on or (lambda: False), clutch=clutch)
+        self.hand.may_carry_on = carry_on is not None
+
+    @property
+    def engaged(self) -> bool:
+        """The newest reply's engaged flag."""
+        return self.hand.engaged
+
+    @property
+    def re_engages(self) -> int:
+        return self.hand.re_engages
 
     def send(self, position_m=(0.0, 0.0, 0.0), buttons: int = BUTTON_ENGAGE, gripper: float = 0.0) -> None:
         self.seq += 1
-        raw = tuple(position_m)
-        handle = tuple(p + o for p, o in zip(raw, self._current_offset()))
-        self._raw[self.seq] = raw
-        self._raw.pop(self.seq - 4096, None)
+        now = time.monotonic()
+        raw = (float(position_m[0]), float(position_m[1]), float(position_m[2]))
+        self.hand.remember(self.seq, now, raw)
         try:
-            self.sock.send(encode(HapticPacket(self.seq, time.monotonic(), handle, gripper, buttons)))
+            self.sock.send(encode(HapticPacket(self.seq, now, self.hand.position(raw, now), gripper, buttons)))
         except OSError:  # the server not yet listening (ECONNREFUSED on loopback)
             pass
-
-    def _current_offset(self) -> tuple:
-        if self._pending is None:
-            return self._offset
-        start, end, t0 = self._pending
-        u = min(1.0, (time.monotonic() - t0) / self.CATCH_UP_S)
-        if u >= 1.0:
-            self._offset, self._pending = end, None
-            return end
-        return tuple(a + (b - a) * u for a, b in zip(start, end))
 
     def read_replies(self) -> None:
         while True:
@@ -235,9 +222,7 @@ class HapticSender:
                 return
             except (OSError, ReplyError):
                 continue
-            self.engaged = reply.engaged
-            if reply.engaged:
-                self._engaged_raw = self._raw.get(reply.seq, self._engaged_raw)
+            self.hand.reply(reply.seq, reply.engaged)
 
     async def play(self, path, duration_s: float, rate_hz: float = 500.0, buttons: int = BUTTON_ENGAGE,
                    gripper: float = 0.0) -> None:
@@ -246,39 +231,10 @@ class HapticSender:
         start = time.monotonic()
         for k in range(n + 1):
             self.read_replies()
-            now = time.monotonic()
-            wanted = buttons
-            if not buttons & BUTTON_ENGAGE:
-                self.followed = False
-            elif self.carry_on is not None:
-                wanted = self._regrip(buttons, now)
-            self.send(path(k / n), wanted, gripper)
+            self.send(path(k / n), self.hand.buttons(buttons, time.monotonic()), gripper)
             delay = start + (k + 1) / rate_hz - time.monotonic()
             if delay > 0:
                 await asyncio.sleep(delay)
-
-    def _regrip(self, buttons: int, now: float) -> int:
-        """The buttons to send while the script holds the engage button (carry_on)."""
-        if now < self._releasing_until:
-            return buttons & ~BUTTON_ENGAGE
-        if self.engaged:
-            clutch = self.clutch() if callable(self.clutch) else self.clutch
-            if self._lost_from is not None and clutch and self._engaged_raw is not None:
-                lost = tuple(b - a for a, b in zip(self._lost_from, self._engaged_raw))
-                offset = self._current_offset()
-                self._pending = (offset, tuple(o + d for o, d in zip(offset, lost)), now)
-            self._lost_from = None
-            self.followed = True
-            return buttons
-        # Disengaged under a held button: let go and press again, and again every REGRIP_RETRY_S
-        # while a press does not take (one during the robot's re-arming needs another).
-        if self.followed and now >= self._releasing_until + self.REGRIP_RETRY_S and self.carry_on():
-            if self._lost_from is None:
-                self._lost_from = self._engaged_raw
-            self._releasing_until = now + self.REGRIP_RELEASE_S
-            self.re_engages += 1
-            return buttons & ~BUTTON_ENGAGE
-        return buttons
 
     async def release(self, position_m=(0.0, 0.0, 0.0), duration_s: float = 0.05) -> None:
         """The engage button released for ``duration_s``, as a hand would: the daemon needs to see

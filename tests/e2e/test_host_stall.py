@@ -45,7 +45,7 @@ async def test_a_stalled_daemon_disengages_as_host_stall_and_waits_for_the_opera
     watcher = JointWatcher(daemon.rtde_port)
     await watcher.start()
     operator = daemon.operator()
-    operator.carry_on = None  # this test presses again itself
+    operator.hand.may_carry_on = False  # this test presses again itself
     try:
         await wait_until(lambda: daemon.health()["robot"]["connected"], 20, "the robot")
         await engage(daemon, operator, lambda u: (-0.01 * u, 0.0, 0.0))

@@ -66,7 +66,7 @@ async def test_twin_stop_halts_within_a_cycle_regardless_of_engage(harness):
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, -0.02 * u), 2.0))
     await asyncio.sleep(0.5)
     await harness.engaged_again()
-    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
+    harness.haptic.hand.may_carry_on = False  # the disengage below is this test's own: no carrying on after it
     async with connect(harness.endpoints.twin_url) as ws:
         await ws.recv()
         await ws.send(json.dumps({"type": "command", "command": "stop", "id": 1}))
@@ -94,7 +94,7 @@ async def test_link_stall_watchdog_halts_the_arm(harness):
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 2.0))
     await asyncio.sleep(0.5)
     await harness.engaged_again()
-    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
+    harness.haptic.hand.may_carry_on = False  # the disengage below is this test's own: no carrying on after it
     # a host stall may already have tripped the watchdog on the way here: wait for a new report
     lost = "grasplook: heartbeat lost, stopping the arm"
     reports = harness.mock_robot.arm.log.count(lost)
@@ -118,7 +118,7 @@ async def test_link_drop_reconnects_and_waits_for_reengage(harness):
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 2.0))
     await asyncio.sleep(0.5)
     await harness.engaged_again()
-    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
+    harness.haptic.hand.may_carry_on = False  # the disengage below is this test's own: no carrying on after it
     harness.mock_robot.drop_connections()
     await harness.wait_for(lambda: not harness.app.control.engaged, 1.0, "disengage")
     assert harness.app.control.hold_reason == "robot_disconnected"
@@ -135,7 +135,7 @@ async def test_protective_stop_disengages_and_is_reported(harness):
     await harness.release()
     move = asyncio.create_task(harness.haptic.play(lambda u: (-0.05 * u, 0.0, 0.0), 1.5))
     await asyncio.sleep(0.4)
-    harness.haptic.carry_on = None  # the disengage below is this test's own: no carrying on after it
+    harness.haptic.hand.may_carry_on = False  # the disengage below is this test's own: no carrying on after it
     harness.mock_robot.protective_stop("test")
     state = await twin_state(harness.endpoints.twin_url, lambda m: m["robot"]["safety"] == "PROTECTIVE_STOP")
     assert state["teleop"]["engaged"] is False

@@ -80,6 +80,7 @@ class HapticSender:
 
     After the machine disengaged it (``carry_on``: the daemon's log says why), it lets go for
     50 ms and presses again, as an operator does; after any other disengage it keeps holding.
+    The button is worked by an `OperatorHand` (grasplook/mocks/haptic/operator.py, the rules).
 
     It runs in a process of its own under SCHED_FIFO 30 where permitted, as a haptic device's
     sender does (docs/deployment.md): a thread in this process, beside the browser driver, the
@@ -126,31 +127,32 @@ class HapticSender:
         from grasplook.haptic.force_reply import ReplyError
         from grasplook.haptic.force_reply import decode as decode_reply
         from grasplook.haptic.packet import HapticPacket, encode
+        from grasplook.mocks.haptic.operator import OperatorHand
 
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.connect(self.address)
         sock.setblocking(False)
         seq, t0 = 0, time.monotonic()
-        engaged = followed = False
-        release_until = 0.0
+        hand = OperatorHand(carry_on=self.carry_on)
         while not self.stop_event.is_set() and time.monotonic() - t0 < 60:
             now = time.monotonic()
             t = now - t0
             while True:
                 try:
-                    engaged = decode_reply(sock.recv(256)).engaged
+                    reply = decode_reply(sock.recv(256))
                 except (BlockingIOError, InterruptedError):
                     break
                 except (OSError, ReplyError):
                     continue
-            followed = followed or engaged
-            may = self.may_carry_on.is_set()
-            if followed and not engaged and now >= release_until + 0.25 and may and self.carry_on():
-                release_until = now + 0.05
+                hand.reply(reply.seq, reply.engaged)
+            hand.may_carry_on = self.may_carry_on.is_set()
+            before = hand.re_engages
+            position = (0.03 * math.sin(t * 2.0), 0.03 * math.cos(t * 2.0) - 0.03, 0.0)
+            buttons = hand.buttons(1 if t > 0.1 else 0, now)  # the daemon engages on a press it has seen
+            if hand.re_engages > before:
                 with self._re_presses.get_lock():
                     self._re_presses.value += 1
-            position = (0.03 * math.sin(t * 2.0), 0.03 * math.cos(t * 2.0) - 0.03, 0.0)
-            buttons = 1 if t > 0.1 and now >= release_until else 0  # the daemon engages on a press it has seen
+            hand.remember(seq, now, position)
             try:
                 sock.send(encode(HapticPacket(seq, time.monotonic(), position, 0.0, buttons)))
             except OSError:

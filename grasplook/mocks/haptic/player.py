@@ -17,35 +17,32 @@ from typing import Callable
 
 from grasplook.haptic.force_reply import ForceReply, ReplyDeframer, ReplyError
 from grasplook.haptic.force_reply import decode as decode_reply
-from grasplook.haptic.packet import BUTTON_ENGAGE, HapticPacket, encode, encode_tcp
+from grasplook.haptic.packet import HapticPacket, encode, encode_tcp
 from grasplook.mocks.haptic.motions import Motion
+from grasplook.mocks.haptic.operator import OperatorHand
 
 log = logging.getLogger("grasplook.mock.haptic")
 
 OnReply = Callable[[ForceReply, HapticPacket | None, float], None]
 MAX_BEHIND_PERIODS = 5  # further behind its schedule than this, the sender skips the slots it missed
 _SENT_KEPT = 4096  # packets remembered for matching replies
+RE_ENGAGE_NOTICE_S = 0.15  # `re_engage`: this long of "not engaged" replies to pressed packets, then press again
 
 
 class _Replies:
     """Match replies to the packets they answer and pass them on; keep the server's engaged flag."""
 
-    def __init__(self, on_reply: OnReply | None, keep_sent: bool = False) -> None:
+    def __init__(self, on_reply: OnReply | None, keep_sent: bool = False, hand: OperatorHand | None = None) -> None:
         self.on_reply = on_reply
+        self.hand = hand
         self.keep_sent = keep_sent or on_reply is not None
         self.sent: OrderedDict[int, HapticPacket] = OrderedDict()
-        self.sent_s: OrderedDict[int, float] = OrderedDict()  # seq -> when it was sent (t_s)
         self.received = 0
         self.rejected = 0
-        # Replies in a row saying "not engaged": when the first and the newest of the packets
-        # they answer were sent (the sender's clock, so a pause between sending and the reply
-        # arriving changes nothing).
-        self.not_engaged_sent_s: tuple[float, float] | None = None
 
     def remember(self, packet: HapticPacket) -> None:
-        self.sent_s[packet.seq] = packet.t_s
-        if len(self.sent_s) > _SENT_KEPT:
-            self.sent_s.popitem(last=False)
+        if self.hand is not None:
+            self.hand.remember(packet.seq, packet.t_s, packet.position_m)
         if not self.keep_sent:
             return
         self.sent[packet.seq] = packet
@@ -62,51 +59,10 @@ class _Replies:
             return
         self.received += 1
         now = time.monotonic()
-        sent_s = self.sent_s.get(reply.seq)
-        if reply.engaged:
-            self.not_engaged_sent_s = None
-        elif sent_s is not None:
-            first_s = sent_s if self.not_engaged_sent_s is None else self.not_engaged_sent_s[0]
-            self.not_engaged_sent_s = (first_s, sent_s)
+        if self.hand is not None:
+            self.hand.reply(reply.seq, reply.engaged)
         if self.on_reply is not None:
             self.on_reply(reply, self.sent.get(reply.seq), now)
-
-
-class _ReEngage:
-    """The operator's hand after a disengage: when the motion holds the engage button but the
-    server's replies to ``after_s`` of pressed packets have said "not engaged" (a stale input, a
-    host stall, a robot fault), let go of the button for ``release_s`` and press again — what the
-    daemon asks of an operator after any disengage (docs/safety.md). Time is counted on the
-    packets' send times: replies held up by a pause (a host stall) to packets sent before the
-    press do not count against it. Nothing here resumes motion by itself: the server engages
-    only on the press it sees after the release."""
-
-    def __init__(self, replies: _Replies, after_s: float = 0.15, release_s: float = 0.05) -> None:
-        self.replies = replies
-        self.after_s = after_s
-        self.release_s = release_s
-        self.releasing_until_s = 0.0
-        self.pressed_since_s: float | None = None
-        self.count = 0
-
-    def buttons(self, wanted: int, now_s: float) -> int:
-        if not wanted & BUTTON_ENGAGE:
-            self.pressed_since_s = None
-            return wanted
-        if now_s < self.releasing_until_s:
-            return wanted & ~BUTTON_ENGAGE
-        if self.pressed_since_s is None:
-            self.pressed_since_s = now_s
-        run = self.replies.not_engaged_sent_s
-        if run is not None and run[1] - max(run[0], self.pressed_since_s) >= self.after_s:
-            self.releasing_until_s = now_s + self.release_s
-            self.pressed_since_s = None
-            self.replies.not_engaged_sent_s = None
-            self.count += 1
-            log.info("not engaged for %.0f ms while pressing: releasing and pressing again (%d)",
-                     (run[1] - run[0]) * 1e3, self.count)
-            return wanted & ~BUTTON_ENGAGE
-        return wanted
 
 
 def _drain_udp(udp: socket.socket, replies: _Replies) -> None:
@@ -142,16 +98,17 @@ async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", 
 
     `loops=None` repeats forever. TCP reconnects once per second while the server is away.
     Replies are read while playing and for `linger_s` after the last packet. `re_engage`:
-    release and press again after the server disengaged while the motion holds the button
-    (`_ReEngage`), as an operator does."""
+    release and press again after the server disengaged while the motion holds the button, as
+    an operator does (`OperatorHand`, mocks/haptic/operator.py: after 0.15 s of replies saying
+    "not engaged" to pressed packets, whatever the reason)."""
     loop = asyncio.get_running_loop()
     period = 1.0 / rate_hz
     seq = start_seq
     sent = 0
     writer = None
     reader_task: asyncio.Task | None = None
-    replies = _Replies(on_reply)
-    hand = _ReEngage(replies) if re_engage else None
+    hand = OperatorHand(notice_s=RE_ENGAGE_NOTICE_S, require_followed=False, retry_s=0.0) if re_engage else None
+    replies = _Replies(on_reply, hand=hand)
     udp = None
     if transport == "udp":
         udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -177,7 +134,10 @@ async def play(motion: Motion, host: str, port: int, *, transport: str = "udp", 
                 position, gripper, buttons = motion.at(t)
                 now_s = time.monotonic()  # the sample's time: the buttons decided and the packet stamped at once
                 if hand is not None:
+                    before = hand.re_engages
                     buttons = hand.buttons(buttons, now_s)
+                    if hand.re_engages > before:
+                        log.info("not engaged while pressing: releasing and pressing again (%d)", hand.re_engages)
                 packet = HapticPacket(seq & 0xFFFFFFFF, now_s, position, gripper, buttons)
                 seq += 1
                 k += 1
