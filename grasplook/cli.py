@@ -19,6 +19,7 @@ from grasplook.errors import ConfigError, GraspLookError, UsageError
 
 # Order is the order in `grasplook --help`.
 COMMAND_MODULES = (
+    "grasplook.doctor.cli",        # doctor (before serve: the first command on a new cell)
     "grasplook.daemon.cli",        # serve
     "grasplook.daemon.service",    # service unit
     "grasplook.mocks.cli",          # mock robot|gripper|haptic|camera

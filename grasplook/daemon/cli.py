@@ -21,13 +21,16 @@ def add_commands(subparsers) -> None:
 
 def _serve(args: argparse.Namespace) -> int:
     import asyncio
+    import logging
 
     from grasplook import logs
     from grasplook.config import load_settings
     from grasplook.daemon.app import serve
+    from grasplook.doctor.runner import log_fast_checks
 
     settings = load_settings(args.config)
     logs.configure(settings.logging.level, settings.logging.format)
+    log_fast_checks(settings, logging.getLogger("grasplook.daemon"))  # this PC and the network edge, in ms
     try:
         import uvloop
     except ImportError:  # Windows: the standard loop

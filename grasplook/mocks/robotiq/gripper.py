@@ -22,7 +22,8 @@ Behaviour modelled on the 2F-85 manual:
 
 Fault injection: `MockGripper.drop_connections`, `refuse_connections`,
 `inject_reply` (malformed bytes), `set_unreadable` ("VAR ?" as in e-stop),
-`inject_fault`; a restart is ``stop()`` then a new mock on the same port.
+`inject_fault`; a restart is ``stop()`` then a new mock on the same port. `activate_now`
+starts it activated, as a gripper some client activated before.
 """
 
 from __future__ import annotations
@@ -286,6 +287,14 @@ class MockGripper:
     def set_unreadable(self, unreadable: bool = True) -> None:
         """Answer every GET with ``VAR ?``, as the URCap does under emergency stop."""
         self.sim.unreadable = unreadable
+
+    def activate_now(self) -> None:
+        """Start out activated (STA 3), as a gripper a client activated earlier; no finger motion."""
+        self.sim.advance(self._clock())
+        self.sim.regs["ACT"] = 1
+        self.sim.sta = GripperStatus.ACTIVE
+        self.sim.flt = Fault.NONE
+        self.sim.obj = ObjectStatus.AT_DEST
 
     def inject_fault(self, code: int) -> None:
         """Raise FLT ``code``; major faults (0x08..) stop the fingers until ACT 0 -> 1."""

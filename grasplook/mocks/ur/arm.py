@@ -110,6 +110,12 @@ class MockArm:
         self.output_double = [0.0] * N_REGISTERS
         self.output_bits = [False] * 128
         self.other_inputs: dict[str, object] = {}
+        # What the pendant holds (Installation > General): the TCP (p[x, y, z, rx, ry, rz] in the
+        # flange frame, m / rad) and the payload (kg). Read-only over RTDE, as on the controller.
+        self.tcp_offset: tuple[float, ...] = (0.0,) * 6
+        self.payload_kg = 0.0
+        # e-Series: the pendant's Local / Remote Control switch (the dashboard's "is in remote control").
+        self.remote_control = True
         self.input_written_t_s: dict[str, float] = {}   # controller time of each input's last write
         self.history: deque[JointSample] = deque(maxlen=history_len)
         self.events: list[MockEvent] = []
@@ -337,6 +343,8 @@ class MockArm:
             "speed_scaling": lambda: self.speed_slider,
             "target_speed_fraction": lambda: self.speed_slider,
             "joint_mode": lambda: (253,) * 6 if self.robot_mode == RobotMode.RUNNING else (255,) * 6,
+            "tcp_offset": lambda: tuple(self.tcp_offset),
+            "payload": lambda: self.payload_kg,
             "actual_main_voltage": lambda: 48.0,
             "actual_robot_voltage": lambda: 48.0 if self.robot_mode >= RobotMode.POWER_ON else 0.0,
             "joint_temperatures": lambda: (30.0,) * 6,

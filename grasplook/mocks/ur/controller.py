@@ -5,6 +5,7 @@
     mock.ports.rtde               # ... read them after start
     mock.history()                # [JointSample(t_s, q_rad, qd_rad_s, target_q_rad), ...]
     mock.protective_stop(); mock.set_streaming(False); mock.drop_connections(); mock.slow_down(4)
+    mock.set_remote_control(False); mock.set_tcp((0, 0, 0.174, 0, 0, 0), payload_kg=0.925)
     await mock.stop()             # start() again rebinds the same ports
 
 The clock (mocks/ur/clock.py: a thread on absolute monotonic deadlines) runs one control
@@ -228,6 +229,19 @@ class MockRobot:
         for name in names:
             self.rtde.reserved_inputs[name] = owner
 
+    def set_remote_control(self, on: bool) -> None:
+        """e-Series: the pendant switched to Remote Control (True, the default) or Local (False)."""
+        self.arm.remote_control = bool(on)
+        self.arm._event("fault", f"remote_control {'on' if on else 'off'}")
+
+    def set_tcp(self, tcp_offset: tuple[float, ...], payload_kg: float | None = None) -> None:
+        """What the pendant's installation holds: the TCP (p[x, y, z, rx, ry, rz], flange frame) and payload."""
+        if len(tcp_offset) != 6:
+            raise ValueError(f"tcp_offset needs 6 values, not {len(tcp_offset)}")
+        self.arm.tcp_offset = tuple(float(v) for v in tcp_offset)
+        if payload_kg is not None:
+            self.arm.payload_kg = float(payload_kg)
+
     def send_text_message(self, message: str, level: int = MessageLevel.INFO) -> None:
         self.rtde.broadcast_text(message, level)
 
@@ -247,7 +261,8 @@ class _ControlSession(asyncio.Protocol):
 
     Commands: ``status``, ``drop``, ``protective_stop``, ``pendant_stop`` (the pendant's stop
     button), ``stream on|off``, ``slow N``, ``speed F``, ``power_off``, ``history N`` (last N
-    samples).
+    samples), ``remote on|off`` (the pendant's Remote / Local Control), ``tcp X Y Z RX RY RZ [KG]``
+    (the pendant's TCP and payload).
     """
 
     def __init__(self, mock: MockRobot) -> None:
@@ -286,6 +301,10 @@ class _ControlSession(asyncio.Protocol):
                 mock.set_speed_scaling(float(args[0]))
             elif cmd == "power_off":
                 mock.arm.power_off()
+            elif cmd == "remote":
+                mock.set_remote_control(args[0].lower() == "on")
+            elif cmd == "tcp":
+                mock.set_tcp(tuple(float(v) for v in args[:6]), float(args[6]) if len(args) > 6 else None)
             elif cmd == "history":
                 samples = mock.history()[-int(args[0]):]
                 return {"ok": True, "history": [[s.t_s, list(s.q_rad)] for s in samples]}

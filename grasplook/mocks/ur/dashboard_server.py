@@ -67,7 +67,7 @@ def answer(arm: MockArm, line: str) -> tuple[str, bool]:
     if low == "running":
         return f"Program running: {'true' if arm.program_running else 'false'}", False
     if low == "is in remote control":
-        return "true", False
+        return ("true" if arm.remote_control else "false"), False
     if low == "polyscopeversion":
         return POLYSCOPE_VERSION.get(arm.model.series, POLYSCOPE_VERSION["e-series"]), False
     if low == "get robot model":
