@@ -43,13 +43,15 @@ function placeBetween(mesh, p, q) {
   mesh.quaternion.copy(new Quaternion().setFromUnitVectors(new Vector3(0, 1, 0), dir));
 }
 
+const LABEL_WIDTH = 0.40;   // m, a label's width for the whole canvas (1024 px); each is cut to its text
+
 function labelSprite(text, color) {
   const canvas = document.createElement("canvas");
   canvas.width = 1024; canvas.height = 96;   // room for the longest class name and a distance
   const sprite = new Sprite(new SpriteMaterial({ map: new CanvasTexture(canvas), depthTest: false }));
   sprite.userData.canvas = canvas;
   sprite.center.set(0, 0);                   // anchored at its bottom-left corner, beside the marker
-  sprite.scale.set(0.40, 0.0375, 1);
+  sprite.scale.set(LABEL_WIDTH, 0.0375, 1);
   sprite.renderOrder = 10;
   setLabel(sprite, text, color);
   return sprite;
@@ -70,6 +72,11 @@ function setLabel(sprite, text, color) {
   ctx.fillStyle = "#ffffff";
   ctx.textBaseline = "middle";
   ctx.fillText(text, 26, canvas.height / 2);
+  // Show only the part drawn on: the sprite as wide as its text, the texture cropped to it (the
+  // rest of the canvas is not drawn at all, so no renderer shows it as a dark box).
+  const fraction = width / canvas.width;
+  sprite.material.map.repeat.set(fraction, 1);
+  sprite.scale.x = LABEL_WIDTH * fraction;
   sprite.material.map.needsUpdate = true;
 }
 

@@ -72,6 +72,9 @@ export class XrView extends EventTarget {
     this.scene.world.matrixAutoUpdate = false;
     this.scene.world.matrix.copy(m);
     this.scene.world.updateMatrixWorld(true);
+    // the camera board and the status line are the headset's: not drawn in the flat view
+    this.panel.mesh.visible = Boolean(this.presenting);
+    this.status.sprite.visible = Boolean(this.presenting);
   }
 
   xrToBase(p) {
@@ -210,6 +213,7 @@ export class XrView extends EventTarget {
     const mesh = new Mesh(new BoxGeometry(0.48, 0.005, 0.30), new MeshBasicMaterial({ map: texture }));
     mesh.position.set(0.45, 0.25, 0.55);     // base frame: beside the arm, facing the operator (-y)
     mesh.name = "camera-panel";
+    mesh.visible = false;                    // shown while presenting (_place)
     return { canvas, texture, mesh, updates: 0 };
   }
 
@@ -232,6 +236,7 @@ export class XrView extends EventTarget {
     sprite.scale.set(0.8, 0.1, 1);
     sprite.position.set(0, 0.2, 0.75);
     sprite.renderOrder = 20;
+    sprite.visible = false;                  // shown while presenting (_place)
     return { canvas, sprite, text: null };
   }
 
