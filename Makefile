@@ -7,12 +7,13 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 ARTIFACTS ?= artifacts
 
-.PHONY: demo test test-stalls test-fast lint venv system-deps bench schema model model-gpu fuzz soak clean help
+.PHONY: demo test test-stalls test-wan test-fast lint venv system-deps bench schema model model-gpu fuzz soak clean help
 
 help:
 	@echo "make demo    - serve --mock with a mock haptic operator (Ctrl-C stops)"
 	@echo "make test    - lint, then the whole test suite (installs what it needs)"
 	@echo "make test-stalls - the same under emulated host stalls (scripts/host_stalls.py: cgroup freezer, root)"
+	@echo "make test-wan - the remote (WebRTC) tests under every network profile: lan, metro, continental, poor (root)"
 	@echo "make lint    - ruff (pyflakes, pycodestyle, isort, bugbear) and mypy, as configured in pyproject.toml"
 	@echo "make bench   - the benchmarks in bench/, figures printed"
 	@echo "make schema  - export the twin message JSON Schema to docs/schema/"
@@ -33,15 +34,16 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# Debian's Chromium and its driver (browser viewer tests) and Mono's C# compiler (the Unity
-# kit compile check). Without them those tests are skipped, with the reason.
+# Debian's Chromium and its driver (browser viewer tests), Mono's C# compiler (the Unity
+# kit compile check) and coturn (the TURN relay of tests/remote). Without them those tests are
+# skipped, with the reason.
 system-deps:
 	@if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1 \
-	    || ! command -v mcs >/dev/null 2>&1; then \
+	    || ! command -v mcs >/dev/null 2>&1 || ! command -v turnserver >/dev/null 2>&1; then \
 	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
-	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver mono-mcs >/dev/null) \
-	      || echo "warning: could not install chromium/mono-mcs; those tests will be skipped"; \
-	  else echo "note: chromium, chromedriver or mcs not found; those tests will be skipped"; fi; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver mono-mcs coturn >/dev/null) \
+	      || echo "warning: could not install chromium/mono-mcs/coturn; those tests will be skipped"; \
+	  else echo "note: chromium, chromedriver, mcs or turnserver not found; those tests will be skipped"; fi; \
 	fi
 
 demo: $(STAMP)
@@ -64,6 +66,15 @@ test-stalls: $(STAMP) system-deps lint
 	mkdir -p $(ARTIFACTS)
 	$(PY) scripts/host_stalls.py $(STALLS) --log $(ARTIFACTS)/host-stalls.jsonl -- \
 	  $(PY) -m pytest -q -p no:cacheprovider --junitxml=$(ARTIFACTS)/junit.xml
+
+# The remote e2e suite and the test network's own measurements under every profile
+# (tests/remote, tests/net: namespaces, veth, tbf and the impairment stage; root). `make test`
+# runs the remote suite under `continental` only.
+WAN_PROFILES ?= lan metro continental poor
+test-wan: $(STAMP) system-deps
+	mkdir -p $(ARTIFACTS)
+	WAN_PROFILES="$(WAN_PROFILES)" $(PY) -m pytest -q -p no:cacheprovider tests/net tests/remote \
+	  --junitxml=$(ARTIFACTS)/junit-wan.xml
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -x -m "not slow and not browser"

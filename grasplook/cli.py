@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "grasplook.calibration.cli",   # calibrate board|hand-eye
     "grasplook.integrations.cli",  # haptic-bridge, foxglove
     "grasplook.twin.tls",          # tls make-cert
+    "grasplook.remote.cli",        # remote gateway
 )
 
 

@@ -29,6 +29,7 @@ from grasplook.io.ur.servo_program import (
     SERVO_LOOKAHEAD_DEFAULT_S,
     SERVO_LOOKAHEAD_RANGE_S,
 )
+from grasplook.remote.settings import RemoteSettings
 from grasplook.teleop.force_settings import ForceFeedbackSettings
 from grasplook.teleop.mapping import SCALE_MAX, SCALE_MIN
 from grasplook.video.settings import DEFAULT_CAMERAS, VideoSettings, check_unique_ids
@@ -256,6 +257,7 @@ class Settings(_Section):
     camera: CameraSettings = CameraSettings()
     calibration: CalibrationSettings = CalibrationSettings()
     mock: MockSettings = MockSettings()
+    remote: RemoteSettings = RemoteSettings()
     video: tuple[VideoSettings, ...] = DEFAULT_CAMERAS
 
     @field_validator("video")
@@ -269,6 +271,9 @@ class Settings(_Section):
                                           ("haptic.tcp_host", self.haptic.tcp_host)) if not _is_loopback(host)]
         if remote and not self.security.control_token:
             raise ValueError(f"{remote[0]} binds beyond loopback, which needs security.control_token to be set")
+        if self.remote.enabled and not (self.security.control_token and self.twin.tls):
+            raise ValueError("remote.enabled needs security.control_token and [twin] tls_cert / tls_key "
+                             "(docs/remote.md)")
         return self
 
 

@@ -32,14 +32,12 @@ import os
 import signal
 import time
 import uuid
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from grasplook import __version__, aio, realtime
+from grasplook import aio, realtime
 from grasplook.config import Settings
-from grasplook.daemon import service
 from grasplook.daemon.cpu_use import CpuUse
 from grasplook.daemon.endpoints import Endpoints
 from grasplook.daemon.metrics import make_registry, render
@@ -52,6 +50,7 @@ from grasplook.haptic.xr_input import XrInputGate
 from grasplook.io.ur.driver import RobotDriver
 from grasplook.kinematics import IKSolver, get_model, rotvec_to_rows
 from grasplook.kinematics.tcp import ToolCenterPoint
+from grasplook.remote.relay import relay_handler
 from grasplook.runner import listen
 from grasplook.teleop.control import ControlLoop, TeleopEvent
 from grasplook.teleop.force_feedback import ForceRenderer
@@ -172,10 +171,11 @@ class Application:
         commands = CommandDispatcher(control=self.control, mapper=self.mapper, trials=self.trials,
                                      record_event=self.tap.event, unlock_protective_stop=self._unlock_protective_stop,
                                      resend_program=self.robot.resend_program, tracker=self.tracker)
+        self.gateway_relay = relay_handler(s)  # POST /webrtc to the WebRTC gateway's process, when [remote] is on
         self.twin = TwinServer(s.twin, s.security, hello=self.views.hello, state=self.views.state,
                                on_command=commands, health=self.views.health, metrics=lambda: render(self.registry),
                                on_xr_input=lambda number, message: xr.handle(number, message, time.monotonic()),
-                               on_disconnect=xr.forget)
+                               on_disconnect=xr.forget, http_handler=self.gateway_relay)
         self.twin.camera_ids = self.video.ids
 
     def _build_perception(self) -> None:
@@ -358,43 +358,3 @@ class Application:
         for mock in reversed(self.mocks):
             await mock.stop()
             log.debug("stopped %s", type(mock).__name__)
-
-
-async def serve(settings: Settings, *, mock: bool, ready_file: Path | None = None) -> int:
-    app = Application(settings, mock=mock)
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, app.request_stop)
-    log.info("starting (pid %d)", os.getpid())
-    starting = asyncio.create_task(app.start(), name="start-up")
-    stop = asyncio.create_task(app._stop.wait(), name="stop-signal")
-    await asyncio.wait({starting, stop}, return_when=asyncio.FIRST_COMPLETED)
-    if not starting.done():
-        log.info("stop requested during start-up")
-        await aio.stop_task(starting, timeout_s=2.0)
-    await aio.stop_task(stop)
-    if not starting.done() or starting.cancelled():
-        await app.shutdown()
-        return app.exit_status
-    if (error := starting.exception()) is not None:
-        await app.shutdown()  # close what started before the failure (mocks, sockets)
-        raise error
-    endpoints = starting.result()
-    p = app.settings.perception  # an in-thread detector must not run at a helper's real-time priority
-    app.scheduling = realtime.serving(settings.daemon, heavy_threads=app.perception.enabled and
-                                      p.detector == "maskrcnn" and not p.detector_process)
-    app.gc_pauses.install()  # pauses while serving: not start-up's one full collection (settle_heap)
-    # raise_priority gave every other thread the helpers' class: the monitor goes back to the
-    # loop's, and the settling just done (a full collection holding the GIL) is no stall
-    app.stalls.serving(settings.daemon.realtime_priority)
-    print(endpoints.banner(__version__, mock=mock, cameras=app.video.ids), flush=True)
-    if ready_file is not None:
-        endpoints.write_ready_file(ready_file)
-    service.notify("READY=1", f"STATUS=serving {endpoints.twin_url}")
-    try:
-        await app.wait()
-    finally:
-        service.notify("STOPPING=1")
-        await app.shutdown()
-        realtime.restore(app.scheduling)
-    return app.exit_status

@@ -25,7 +25,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from grasplook import logs
     from grasplook.config import load_settings
-    from grasplook.daemon.app import serve
+    from grasplook.daemon.serving import serve
     from grasplook.doctor.runner import log_fast_checks
 
     settings = load_settings(args.config)
@@ -34,5 +34,5 @@ def _serve(args: argparse.Namespace) -> int:
     try:
         import uvloop
     except ImportError:  # Windows: the standard loop
-        return asyncio.run(serve(settings, mock=args.mock, ready_file=args.ready_file))
-    return uvloop.run(serve(settings, mock=args.mock, ready_file=args.ready_file))
+        return asyncio.run(serve(settings, mock=args.mock, ready_file=args.ready_file, config_path=args.config))
+    return uvloop.run(serve(settings, mock=args.mock, ready_file=args.ready_file, config_path=args.config))

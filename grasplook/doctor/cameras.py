@@ -136,7 +136,8 @@ def _in_thread(function: Callable[[], Check], name: str, timeout_s: float) -> as
 
     async def bounded() -> Check:
         try:
-            return await asyncio.wait_for(asyncio.shield(future), timeout_s)
+            async with asyncio.timeout(timeout_s):
+                return await asyncio.shield(future)
         except TimeoutError:
             return fail(name, f"no answer within {timeout_s:g} s", "replug the camera; check dmesg")
 

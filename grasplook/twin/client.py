@@ -20,6 +20,12 @@ replies (``ack``/``error``/``pong``) resolve the request that carries their
     frame = await twin.next_frame(camera="isometric")   # grasplook.video.header.VideoFrame
     age_s = state_t_s - frame.header.capture_monotonic_s
 
+``TwinClient(url, encoding="msgpack")`` asks for the compact encoding (the ``grasplook.msgpack``
+subprotocol: twin/compact.py); the client folds its deltas and ``objects`` messages back into
+whole states (twin/deltas.py), so ``next_state()`` returns the same shape either way, with numbers
+rounded as the compact encoding rounds them. A server without it answers in JSON
+(``encoding_used`` says which).
+
 Errors::
 
     GraspLookError
@@ -43,19 +49,14 @@ from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed
 
 from grasplook import aio
-from grasplook.errors import GraspLookError
-from grasplook.video.errors import FrameHeaderError
-from grasplook.video.header import VideoFrame, decode_frame
+from grasplook.twin import compact
+from grasplook.twin.incoming import Incoming, TwinClientError, TwinProtocolError
+from grasplook.video.header import VideoFrame
+
+__all__ = ["DEFAULT_URL", "ENCODINGS", "TwinClient", "TwinClientError", "TwinProtocolError"]
 
 DEFAULT_URL = "ws://127.0.0.1:8765/twin"
-
-
-class TwinClientError(GraspLookError):
-    """The twin connection could not be opened, or it closed."""
-
-
-class TwinProtocolError(TwinClientError):
-    """The server sent a message that docs/protocol.md does not allow."""
+ENCODINGS = ("json", "msgpack")
 
 
 _CLOSED = object()  # sentinel put in the state queue when the reader stops
@@ -78,8 +79,15 @@ class TwinClient:
         state_backlog: int = 256,
         frame_backlog: int = 8,
         max_message_bytes: int = 8 * 2**20,
+        encoding: str = "json",
     ) -> None:
+        if encoding not in ENCODINGS:
+            raise ValueError(f"encoding must be one of {', '.join(ENCODINGS)}, got {encoding!r}")
         self.url = url
+        self.encoding = encoding
+        #: The encoding the server agreed to ("json" until connected, or when it has no compact one).
+        self.encoding_used = "json"
+        self._incoming = Incoming(url)
         self.token = token
         self.open_timeout_s = open_timeout_s
         self.max_message_bytes = max_message_bytes
@@ -103,6 +111,11 @@ class TwinClient:
         self._closed_reason: str | None = None
         self._closing = False
 
+    @property
+    def twin_bytes(self) -> int:
+        """Bytes of twin messages received (text and compact; video frames not counted)."""
+        return self._incoming.twin_bytes
+
     # -- lifetime ---------------------------------------------------------------
 
     async def connect(self) -> dict[str, Any]:
@@ -116,11 +129,15 @@ class TwinClient:
                 max_size=self.max_message_bytes,
                 ping_interval=None,  # the app-level ping() measures latency instead
                 close_timeout=1.0,   # a peer that never answers the close handshake costs 1 s, not 10
+                subprotocols=[compact.SUBPROTOCOL] if self.encoding == "msgpack" else None,
             )
         except (OSError, TimeoutError) as exc:
             raise TwinClientError(f"twin {self.url}: cannot connect: {exc}") from exc
         except Exception as exc:  # websockets' InvalidHandshake family, InvalidURI
             raise TwinClientError(f"twin {self.url}: handshake failed: {exc}") from exc
+        if self._ws.subprotocol == compact.SUBPROTOCOL:
+            self.encoding_used = "msgpack"
+            self._incoming.use_compact()
         self._reader = asyncio.create_task(self._read_loop(), name=f"twin-client-reader {self.url}")
         try:
             async with asyncio.timeout(self.open_timeout_s):
@@ -307,13 +324,11 @@ class TwinClient:
         reason = "closed by the client"
         try:
             async for frame in self._ws:
-                if isinstance(frame, bytes):
-                    try:
-                        self._frames.append(decode_frame(frame))
-                    except FrameHeaderError as exc:
-                        raise TwinProtocolError(f"twin {self.url}: {exc}") from exc
-                else:
-                    self._on_text(frame)
+                item = self._incoming.take(frame)
+                if isinstance(item, VideoFrame):
+                    self._frames.append(item)
+                elif item is not None:
+                    self._on_message(item)
                 self._wakeup.set()
         except ConnectionClosed as exc:
             reason = f"connection closed: {exc}"
@@ -334,12 +349,11 @@ class TwinClient:
             self._wakeup.set()
 
     def _on_text(self, text: str) -> None:
-        try:
-            message = json.loads(text)
-        except ValueError as exc:
-            raise TwinProtocolError(f"twin {self.url}: server sent bad JSON: {exc}") from exc
-        if not isinstance(message, dict) or not isinstance(message.get("type"), str):
-            raise TwinProtocolError(f"twin {self.url}: server message without a type: {text[:80]!r}")
+        message = self._incoming.take(text)
+        if isinstance(message, dict):
+            self._on_message(message)
+
+    def _on_message(self, message: dict[str, Any]) -> None:
         kind = message["type"]
         if kind == "state":
             previous = self.state

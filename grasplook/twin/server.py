@@ -7,33 +7,62 @@ win), and video frames (the newest one per camera it opted in to, cameras taken 
 grasplook/video/header.py). A slow client loses old states and frames but
 never its replies, never slows the broadcaster and never grows memory. Each client has
 its own sender task (the only place that awaits the socket) and its own receive loop.
+
+A client that asks for the ``grasplook.msgpack`` subprotocol gets binary MessagePack frames
+(twin/compact.py) and, instead of the full state each tick, its own rounded deltas and
+``objects`` messages (twin/deltas.py), encoded by its sender as it sends them, and its
+video frames in parts. Video gives way: a frame (or part) leaves only while the link has room
+(twin/pacing.py), so a state never queues behind a backlog of video.
 """
 
 from __future__ import annotations
 
 import asyncio
 import collections
+import contextlib
 import hmac
 import itertools
 import json
 import logging
 import ssl
 import time
-from dataclasses import dataclass, field
 from http import HTTPStatus
 from typing import Any, Callable
 
 from websockets.asyncio.server import Server, ServerConnection, serve
-from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.frames import CloseCode
 from websockets.http11 import Request, Response
 
 from grasplook import aio
 from grasplook.config import SecuritySettings, TwinSettings
-from grasplook.twin.messages import READ_ONLY_COMMANDS, Auth, MessageError, Ping, XrInput, parse_client_message
+from grasplook.twin import compact
+from grasplook.twin.deltas import DeltaEncoder
+from grasplook.twin.http_front import HttpHandler, diverting_connection
+from grasplook.twin.link import min_rtt_s, unsent_bytes
+from grasplook.twin.messages import (
+    READ_ONLY_COMMANDS,
+    Auth,
+    MessageError,
+    Ping,
+    XrInput,
+    parse_client_message,
+    validate_client_message,
+)
+from grasplook.twin.server_clients import (
+    REPLY_OUTBOX,
+    Client,
+    congested,
+    decode_compact,
+    error_message,
+    http_response,
+    origin_ok,
+    static_response,
+)
+from grasplook.video.header import split_frame
 
 log = logging.getLogger("grasplook.twin")
+VIDEO_POLL_S = 0.004  # how often a held video part looks at the link again
 
 TWIN_PATH = "/twin"
 
@@ -42,40 +71,16 @@ CommandHandler = Callable[[Any], "str | None"]  # returns an error text to rejec
 XrInputHandler = Callable[[int, Any], "dict | None"]
 
 
-@dataclass
-class ClientStats:
-    sent: int = 0
-    dropped: int = 0
-    commands: int = 0
-    rejected: int = 0
-
-
-REPLY_OUTBOX = 64
-
-
-@dataclass(eq=False)  # identity hashing: clients live in a set
-class _Client:
-    connection: ServerConnection
-    states: collections.deque  # newest win
-    authorized: bool
-    replies: collections.deque = field(default_factory=lambda: collections.deque(maxlen=REPLY_OUTBOX))
-    camera_frames: dict[int, bytes] = field(default_factory=dict)  # camera index -> newest frame
-    wake: asyncio.Event = field(default_factory=asyncio.Event)
-    cameras: set[int] = field(default_factory=set)  # camera indices this client opted in to
-    stats: ClientStats = field(default_factory=ClientStats)
-    bucket: float = 0.0
-    bucket_t: float = 0.0
-    input_bucket: float = 0.0   # xr_input messages have a bucket of their own (twin.input_rate_hz)
-    input_bucket_t: float = 0.0
-    number: int = 0             # this connection's id (the xr_input source name)
-
-
 class TwinServer:
     def __init__(self, settings: TwinSettings, security: SecuritySettings, *, hello: Callable[[bool], dict],
                  state: Callable[[], dict], on_command: CommandHandler, health: Callable[[], dict],
                  metrics: Callable[[], tuple[bytes, str]], on_xr_input: XrInputHandler | None = None,
-                 on_disconnect: Callable[[int], None] | None = None) -> None:
+                 on_disconnect: Callable[[int], None] | None = None, http_handler: HttpHandler | None = None,
+                 max_http_body_bytes: int = 16384) -> None:
         self.settings = settings
+        # Requests other than GET (POST /webrtc, DELETE: grasplook/remote/relay.py); None: 405.
+        self._http_handler = http_handler
+        self._max_http_body_bytes = max_http_body_bytes
         self._on_xr_input = on_xr_input
         self._on_disconnect = on_disconnect
         self._numbers = itertools.count(1)
@@ -85,7 +90,7 @@ class TwinServer:
         self._on_command = on_command
         self._health = health
         self._metrics = metrics
-        self.clients: set[_Client] = set()
+        self.clients: set[Client] = set()
         #: The cameras' ids in the hello's order (set by the spine); index = position.
         self.camera_ids: tuple[str, ...] = ()
         self._camera_viewers: collections.Counter[int] = collections.Counter()
@@ -118,7 +123,10 @@ class TwinServer:
                                    process_request=self._process_request, ssl=self._ssl_context(),
                                    max_size=self.settings.max_message_bytes, max_queue=16,
                                    write_limit=2 ** 16, ping_interval=20, ping_timeout=20,
-                                   close_timeout=1.0, compression=None, server_header="grasplook")
+                                   close_timeout=1.0, compression=None, server_header="grasplook",
+                                   subprotocols=[compact.SUBPROTOCOL], select_subprotocol=compact.select_subprotocol,
+                                   create_connection=diverting_connection(self._http_handler,
+                                                                          self._max_http_body_bytes))
         self.port = next(iter(self._server.sockets)).getsockname()[1]
         log.info("twin websocket on %s://%s:%d%s", self.scheme, self.settings.host, self.port, TWIN_PATH)
 
@@ -130,7 +138,7 @@ class TwinServer:
     def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
         path = request.path.split("?", 1)[0]
         if path == TWIN_PATH:
-            if not self._origin_ok(request):
+            if not origin_ok(request, self.settings.allowed_origins):
                 self.counters["connections_refused"] += 1
                 return connection.respond(HTTPStatus.FORBIDDEN, "origin not allowed: add it to twin.allowed_origins\n")
             if len(self.clients) >= self.settings.max_clients:
@@ -139,39 +147,23 @@ class TwinServer:
             return None
         if path == "/health":
             body = json.dumps(self._health()).encode()
-            return _response(HTTPStatus.OK, body, "application/json")
+            return http_response(HTTPStatus.OK, body, "application/json")
         if path == "/metrics":
             body, content_type = self._metrics()
-            return _response(HTTPStatus.OK, body, content_type)
-        return self._static(path)
-
-    def _origin_ok(self, request: Request) -> bool:
-        """Non-browser clients send no Origin; browsers must be same-origin or allow-listed."""
-        origin = request.headers.get("Origin")
-        if origin is None or origin in self.settings.allowed_origins:
-            return True
-        host = request.headers.get("Host")
-        return host is not None and origin in (f"http://{host}", f"https://{host}")
-
-    def _static(self, path: str) -> Response:
-        from grasplook.web import resolve  # the viewer's files, an allow-list
-
-        found = resolve(path)
-        if found is None:
-            return _response(HTTPStatus.NOT_FOUND, b"not found\n", "text/plain")
-        body, content_type = found
-        return _response(HTTPStatus.OK, body, content_type)
+            return http_response(HTTPStatus.OK, body, content_type)
+        return static_response(path)
 
     # --- per connection ----------------------------------------------------------------
     async def _handle(self, connection: ServerConnection) -> None:
         if connection.request is None or connection.request.path.split("?", 1)[0] != TWIN_PATH:
             await connection.close(1008, "the twin websocket is at /twin")
             return
-        client = _Client(connection, collections.deque(maxlen=self.settings.queue_size), authorized=not self._token,
+        client = Client(connection, collections.deque(maxlen=self.settings.queue_size), authorized=not self._token,
                          bucket=self.settings.command_rate_hz, bucket_t=time.monotonic(),
                          input_bucket=self.settings.input_rate_hz, input_bucket_t=time.monotonic(),
-                         number=next(self._numbers))
-        await connection.send(json.dumps(self._hello(client.authorized)))
+                         number=next(self._numbers),
+                         encoder=DeltaEncoder() if connection.subprotocol == compact.SUBPROTOCOL else None)
+        await connection.send(client.encode(self._hello(client.authorized)))
         self.clients.add(client)
         sender = asyncio.create_task(self._send_loop(client), name="twin-sender")
         try:
@@ -180,7 +172,7 @@ class TwinServer:
                 if reply is not None:
                     if len(client.replies) == REPLY_OUTBOX:
                         client.stats.dropped += 1
-                    client.replies.append(json.dumps(reply))
+                    client.replies.append(client.encode(reply))
                     client.wake.set()
         except ConnectionClosed as exc:
             if exc.sent is not None and exc.sent.code == CloseCode.MESSAGE_TOO_BIG:  # frame over max_message_bytes
@@ -192,32 +184,63 @@ class TwinServer:
             if self._on_disconnect is not None:
                 self._on_disconnect(client.number)
 
-    async def _send_loop(self, client: _Client) -> None:
+    async def _send_loop(self, client: Client) -> None:
+        held = False  # a video part waits for the link: look again soon, not only when woken
         try:
             while True:
-                await client.wake.wait()
+                if held:
+                    with contextlib.suppress(TimeoutError):
+                        async with asyncio.timeout(VIDEO_POLL_S):
+                            await client.wake.wait()
+                else:
+                    await client.wake.wait()
                 client.wake.clear()
+                held = False
                 while True:
                     if client.replies:
                         message = client.replies.popleft()
+                    elif client.states and client.encoder is not None:  # a full state: this client's deltas
+                        for part in client.encoder.messages(client.states.popleft()):
+                            data = compact.encode(part)
+                            client.pacer.wrote(len(data))
+                            await client.connection.send(data)
+                        client.stats.sent += 1
+                        continue
                     elif client.states:
                         message = client.states.popleft()
-                    elif client.camera_frames:  # oldest-offered camera first: cameras take turns
-                        message = client.camera_frames.pop(next(iter(client.camera_frames)))
+                    elif client.parts or client.camera_frames:
+                        if not client.pacer.may_send(time.monotonic(), unsent_bytes(client.connection),
+                                                     min_rtt_s(client.connection)):
+                            held = True  # the twin first: this video waits until the link has room
+                            break
+                        if not client.parts:  # oldest-offered camera first: cameras take turns
+                            self._next_frame(client)
+                        message = client.parts.popleft()
                     else:
                         break
+                    client.pacer.wrote(len(message))
                     await client.connection.send(message)
                     client.stats.sent += 1
         except ConnectionClosed:
             pass
 
-    def _offer(self, client: _Client, state_text: str) -> None:
+    @staticmethod
+    def _next_frame(client: Client) -> None:
+        index = next(iter(client.camera_frames))
+        frame = client.camera_frames.pop(index)
+        if client.encoder is None:
+            client.parts.append(frame)  # JSON clients: whole GLV1 frames, as always
+            return
+        client.frame_numbers[index] += 1
+        client.parts.extend(split_frame(frame, client.frame_numbers[index], client.pacer.part_bytes))
+
+    def _offer(self, client: Client, state: str | dict) -> None:
         if len(client.states) == client.states.maxlen:
             client.stats.dropped += 1  # the oldest state goes
-        client.states.append(state_text)
+        client.states.append(state)
         client.wake.set()
 
-    def _rate_ok(self, client: _Client) -> bool:
+    def _rate_ok(self, client: Client) -> bool:
         now = time.monotonic()
         rate = self.settings.command_rate_hz
         client.bucket = min(rate, client.bucket + (now - client.bucket_t) * rate)
@@ -227,7 +250,7 @@ class TwinServer:
         client.bucket -= 1.0
         return True
 
-    def _input_rate_ok(self, client: _Client) -> bool:
+    def _input_rate_ok(self, client: Client) -> bool:
         now = time.monotonic()
         rate = self.settings.input_rate_hz
         client.input_bucket = min(rate, client.input_bucket + (now - client.input_bucket_t) * rate)
@@ -240,20 +263,25 @@ class TwinServer:
     def _token_ok(self, token: str | None) -> bool:
         return bool(self._token) and token is not None and hmac.compare_digest(token.encode(), self._token.encode())
 
-    def _receive(self, client: _Client, frame: str | bytes) -> dict | None:
+    def _receive(self, client: Client, frame: str | bytes) -> dict | None:
         try:
-            message = parse_client_message(frame)
+            if isinstance(frame, bytes) and client.encoder is not None:
+                message = validate_client_message(decode_compact(frame))
+            else:
+                message = parse_client_message(frame)
         except MessageError as exc:
             if not self._rate_ok(client):
                 self.counters["rate_limited"] += 1
-                return _error(None, "rate_limited", f"more than {self.settings.command_rate_hz:g} messages per second")
+                return error_message(None, "rate_limited",
+                                     f"more than {self.settings.command_rate_hz:g} messages per second")
             self.counters[exc.code] += 1
-            return _error(exc.message_id, exc.code, str(exc))
+            return error_message(exc.message_id, exc.code, str(exc))
         if isinstance(message, XrInput):
             return self._xr_input(client, message)
         if not self._rate_ok(client):
             self.counters["rate_limited"] += 1
-            return _error(None, "rate_limited", f"more than {self.settings.command_rate_hz:g} messages per second")
+            return error_message(None, "rate_limited",
+                                 f"more than {self.settings.command_rate_hz:g} messages per second")
         if isinstance(message, Ping):
             return {"type": "pong", "id": message.id, "client_t": message.client_t, "server_t": time.monotonic()}
         if isinstance(message, Auth):
@@ -261,36 +289,38 @@ class TwinServer:
                 client.authorized = True
                 return {"type": "ack", "id": message.id, "command": "auth"}
             self.counters["unauthorized"] += 1
-            return _error(message.id, "unauthorized", "wrong control token" if self._token else
+            return error_message(message.id, "unauthorized", "wrong control token" if self._token else
                           "no control token is configured; every local client already has control")
         if message.command not in READ_ONLY_COMMANDS and not (client.authorized or self._token_ok(message.token)):
             self.counters["unauthorized"] += 1
-            return _error(message.id, "unauthorized", f"{message.command} needs control: send auth with the token")
+            return error_message(message.id, "unauthorized",
+                                 f"{message.command} needs control: send auth with the token")
         if message.command == "camera":
             problem = self._set_camera(client, message.camera, message.enabled)
             if problem is not None:
                 self.counters["rejected"] += 1
-                return _error(message.id, "rejected", problem)
+                return error_message(message.id, "rejected", problem)
             return {"type": "ack", "id": message.id, "command": "camera"}
         client.stats.commands += 1
         problem = self._on_command(message)
         if problem is not None:
             self.counters["rejected"] += 1
             client.stats.rejected += 1
-            return _error(message.id, "rejected", problem)
+            return error_message(message.id, "rejected", problem)
         return {"type": "ack", "id": message.id, "command": message.command}
 
-    def _xr_input(self, client: _Client, message: XrInput) -> dict | None:
+    def _xr_input(self, client: Client, message: XrInput) -> dict | None:
         """A controller sample: needs control, like every command that moves the arm."""
         if not self._input_rate_ok(client):
             self.counters["rate_limited"] += 1
-            return _error(message.id, "rate_limited", f"more than {self.settings.input_rate_hz:g} xr_input per second")
+            return error_message(message.id, "rate_limited",
+                                 f"more than {self.settings.input_rate_hz:g} xr_input per second")
         if not (client.authorized or self._token_ok(message.token)):
             self.counters["unauthorized"] += 1
-            return _error(message.id, "unauthorized", "xr_input needs control: send auth with the token")
+            return error_message(message.id, "unauthorized", "xr_input needs control: send auth with the token")
         if self._on_xr_input is None:
             self.counters["rejected"] += 1
-            return _error(message.id, "rejected", "this server takes no xr_input")
+            return error_message(message.id, "rejected", "this server takes no xr_input")
         reply = self._on_xr_input(client.number, message)
         if reply is not None and reply.get("type") == "error":
             self.counters["rejected"] += 1
@@ -302,11 +332,16 @@ class TwinServer:
         self.seq += 1
         state = self._state()
         state["seq"] = self.seq
-        text = json.dumps(state, separators=(",", ":"))
+        text = None  # JSON encoded once for all JSON clients; compact clients take the dict (twin/deltas.py)
         for client in self.clients:
+            if client.encoder is not None:
+                self._offer(client, state)
+                continue
+            if text is None:
+                text = json.dumps(state, separators=(",", ":"))
             self._offer(client, text)
 
-    def _set_camera(self, client: _Client, camera_id: str | None, enabled: bool) -> str | None:
+    def _set_camera(self, client: Client, camera_id: str | None, enabled: bool) -> str | None:
         if not self.camera_ids:
             return "this server has no cameras ([[video]] in the configuration)"
         if camera_id is None:
@@ -363,20 +398,3 @@ class TwinServer:
                 if type(exc) is not self._last_state_error:
                     self._last_state_error = type(exc)
                     log.exception("building the twin state failed (counted in state_errors; logged once per kind)")
-
-
-def congested(connection: Any, max_buffered_bytes: int = 256 * 1024) -> bool:
-    """True when ``connection`` (a websockets ServerConnection) still holds more than
-    ``max_buffered_bytes`` unsent: the server should skip this video frame for it."""
-    transport = getattr(connection, "transport", None)
-    return transport is not None and transport.get_write_buffer_size() > max_buffered_bytes
-
-
-def _error(message_id, code: str, message: str) -> dict:
-    return {"type": "error", "id": message_id, "code": code, "message": message}
-
-
-def _response(status: HTTPStatus, body: bytes, content_type: str) -> Response:
-    headers = Headers([("Content-Type", content_type), ("Content-Length", str(len(body))),
-                       ("Cache-Control", "no-store")])
-    return Response(status.value, status.phrase, headers, body)

@@ -29,6 +29,9 @@ STATIC_FILES: dict[str, tuple[str, str]] = {
     "/xr.js": ("xr.js", "text/javascript; charset=utf-8"),
     "/vendor/three.bundle.min.js": ("vendor/three.bundle.min.js", "text/javascript; charset=utf-8"),
     "/vendor/LICENSE-three.txt": ("vendor/LICENSE-three.txt", "text/plain; charset=utf-8"),
+    "/twin_codec.js": ("twin_codec.js", "text/javascript; charset=utf-8"),
+    "/vendor/msgpack.bundle.min.js": ("vendor/msgpack.bundle.min.js", "text/javascript; charset=utf-8"),
+    "/vendor/LICENSE-msgpack.txt": ("vendor/LICENSE-msgpack.txt", "text/plain; charset=utf-8"),
 }
 
 

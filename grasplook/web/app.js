@@ -39,6 +39,7 @@ window.grasplookViewer = {
   lastReply: null, replies: [], cameraMode,
   cameraFrames: {},   // camera id -> frames shown
   cameraAges: {},     // camera id -> age of the frame shown when last checked, s
+  cameraRates: {},    // camera id -> frames per second arriving (the last 2 s)
 };
 
 // ---- connection status, RTT, rate ------------------------------------------------
@@ -159,14 +160,22 @@ function show(id, frame) {
   if (target.url) URL.revokeObjectURL(target.url);
   target.url = url;
   target.frame = frame;
+  target.arrivals = (target.arrivals || []).filter((ms) => frame.receivedMs - ms < 2000);
+  target.arrivals.push(frame.receivedMs);   // the last 2 s: the stream's rate as it arrives here
   window.grasplookViewer.cameraFrames[id] = (window.grasplookViewer.cameraFrames[id] || 0) + 1;
 }
 
+// Each stream's age and arrival rate: on a narrow link the video gives way (fewer frames, older)
+// while the twin keeps its rate and age (docs/protocol.md, video frames).
 function renderAges() {
+  const nowMs = performance.now();
   for (const [id, target] of shown) {
     const age = target.frame ? twin.frameAgeS(target.frame) : null;
     if (age !== null) window.grasplookViewer.cameraAges[id] = age;
-    target.age.textContent = age === null ? "–" : `${Math.max(0, age * 1000).toFixed(0)} ms`;
+    const recent = (target.arrivals || []).filter((ms) => nowMs - ms < 2000);
+    const fps = recent.length / 2;
+    if (age !== null) window.grasplookViewer.cameraRates[id] = fps;
+    target.age.textContent = age === null ? "–" : `${fps.toFixed(1)} fps · ${Math.max(0, age * 1000).toFixed(0)} ms`;
   }
 }
 

@@ -4,6 +4,18 @@
 // "hello", "state", "reply" (ack/error with our id), "error" (error without our id),
 // "frame" {detail: a video frame, see parseVideoFrame}, "rtt" {detail: seconds},
 // "xr_feedback" (the answer to an xr_input).
+//
+// It asks for the compact encoding (the "grasplook.msgpack" subprotocol, twin_codec.js) unless
+// constructed with {encoding: "json"}; a server without it answers in JSON. Either way the
+// "state" events carry whole states (objects included): encodingUsed says which was agreed.
+
+import {
+  COMPACT_SUBPROTOCOL, DeltaDecoder, FrameAssembler, decodeCompact, isFramePart, isVideoFrame,
+} from "./twin_codec.js";
+
+// The WebRTC transport instead of the websocket (`?remote=1`, docs/remote.md), loaded only then.
+const REMOTE = typeof location !== "undefined" && new URLSearchParams(location.search).get("remote") === "1";
+const webrtc = REMOTE ? await import("./webrtc.js") : null;
 
 export const VIDEO_MAGIC = "GLV1";
 export const VIDEO_HEADER_BYTES = 22;
@@ -25,9 +37,14 @@ export function parseVideoFrame(buffer) {
 }
 
 export class TwinConnection extends EventTarget {
-  constructor(url, { pingIntervalMs = 1000, maxBackoffMs = 5000 } = {}) {
+  constructor(url, { pingIntervalMs = 1000, maxBackoffMs = 5000, encoding = "msgpack" } = {}) {
     super();
     this.url = url;
+    this.encoding = encoding;    // asked for: "msgpack" or "json"
+    this.encodingUsed = null;    // agreed with the server, once open
+    this.twinBytes = 0;          // twin messages received, bytes (video frames not counted)
+    this._deltas = null;         // DeltaDecoder while the compact encoding is in use
+    this._offerCompact = encoding === "msgpack";  // this attempt offers grasplook.msgpack
     this.pingIntervalMs = pingIntervalMs;
     this.maxBackoffMs = maxBackoffMs;
     this.status = "closed";
@@ -67,15 +84,21 @@ export class TwinConnection extends EventTarget {
     this._setStatus("connecting");
     let ws;
     try {
-      ws = new WebSocket(this.url);
+      ws = webrtc ? new webrtc.WebRtcSocket(webrtc.whipUrl(location))
+        : this._offerCompact ? new WebSocket(this.url, [COMPACT_SUBPROTOCOL]) : new WebSocket(this.url);
     } catch (err) {
       this._scheduleReconnect();
       return;
     }
     ws.binaryType = "arraybuffer";
     this._ws = ws;
+    let opened = false;
     ws.onopen = () => {
+      opened = true;
       this._backoffMs = 500;
+      this.encodingUsed = ws.protocol === COMPACT_SUBPROTOCOL ? "msgpack" : "json";
+      this._deltas = this.encodingUsed === "msgpack" ? new DeltaDecoder() : null;
+      this._assembler = new FrameAssembler();
     };
     ws.onmessage = (event) => this._onMessage(event.data);
     ws.onclose = () => {
@@ -89,6 +112,15 @@ export class TwinConnection extends EventTarget {
       }
       this._pending.clear();
       this._setStatus("closed");
+      if (!opened && this.encoding === "msgpack") {
+        // A browser fails the handshake of a server that answers no subprotocol (one without the
+        // compact encoding): try once more at once without it, then offer it again after that.
+        this._offerCompact = !this._offerCompact;
+        if (!this._offerCompact && !this._stopped) {
+          setTimeout(() => { if (!this._stopped) this._open(); }, 0);
+          return;
+        }
+      }
       this._scheduleReconnect();
     };
   }
@@ -101,6 +133,25 @@ export class TwinConnection extends EventTarget {
   }
 
   _onMessage(data) {
+    if (typeof data !== "string" && this._deltas && isFramePart(data)) {
+      data = this._assembler.add(data);  // a compact connection's video comes in parts
+      if (!data) return;
+    } else if (typeof data !== "string" && this._deltas && !isVideoFrame(data)) {
+      this.twinBytes += data.byteLength;
+      let msg;
+      try {
+        msg = decodeCompact(data);
+      } catch (err) {
+        console.warn("twin: bad compact message from server", err);
+        return;
+      }
+      if (msg.type === "state" || msg.type === "objects") {
+        msg = this._deltas.apply(msg);  // a whole state, or null after an objects message
+        if (!msg) return;
+      }
+      this._dispatch(msg);
+      return;
+    }
     if (typeof data !== "string") {
       const frame = parseVideoFrame(data);
       if (!frame) { this.badFrames += 1; return; }
@@ -111,6 +162,7 @@ export class TwinConnection extends EventTarget {
       this.dispatchEvent(new CustomEvent("frame", { detail: frame }));
       return;
     }
+    this.twinBytes += data.length;
     let msg;
     try {
       msg = JSON.parse(data);
@@ -118,6 +170,10 @@ export class TwinConnection extends EventTarget {
       console.warn("twin: bad JSON from server", err);
       return;
     }
+    this._dispatch(msg);
+  }
+
+  _dispatch(msg) {
     switch (msg.type) {
       case "hello":
         this.hello = msg;

@@ -5,6 +5,10 @@
 // main thread in Update(), where the events fire. Only the newest state of a frame is
 // delivered (StateReceived fires at most once per Update): the twin runs at 50 Hz, a
 // headset renders at 72-120 Hz, so nothing is lost that matters and nothing piles up.
+//
+// With compactEncoding (the default) it asks for the "grasplook.msgpack" subprotocol and rebuilds
+// whole states from its deltas (TwinCompact.cs); a server without it answers in JSON, which is
+// read as before. Either way StateReceived gets whole states.
 
 using System;
 using System.Collections.Concurrent;
@@ -29,6 +33,8 @@ namespace GraspLook.Twin
         public List<string> streamCameras = new List<string>();
         public float pingIntervalS = 1.0f;
         public float reconnectDelayS = 1.0f;
+        [Tooltip("Ask for the compact encoding (grasplook.msgpack): about 5 kB/s of twin instead of about 130 kB/s")]
+        public bool compactEncoding = true;
 
         public event Action<Hello> HelloReceived;
         public event Action<State> StateReceived;
@@ -37,6 +43,7 @@ namespace GraspLook.Twin
         public event Action<bool> ConnectionChanged;
 
         public bool Connected { get; private set; }
+        public bool CompactInUse { get; private set; }     // the server agreed to grasplook.msgpack
         public Hello Hello { get; private set; }
         public State LatestState { get; private set; }
         public double RoundTripS { get; private set; } = double.NaN;
@@ -69,20 +76,27 @@ namespace GraspLook.Twin
 
         private async Task RunAsync(CancellationToken cancel)
         {
+            bool offerCompact = compactEncoding;
             while (!cancel.IsCancellationRequested)
             {
+                bool opened = false;
                 using (var socket = new ClientWebSocket())
                 {
                     try
                     {
+                        if (offerCompact) socket.Options.AddSubProtocol(CompactCodec.SubProtocol);
                         await socket.ConnectAsync(new Uri(url), cancel);
+                        opened = true;
                         _socket = socket;
+                        CompactInUse = socket.SubProtocol == CompactCodec.SubProtocol;
                         _inbox.Enqueue(new Status { Up = true });
-                        await ReceiveLoopAsync(socket, cancel);
+                        await ReceiveLoopAsync(socket, CompactInUse, cancel);
                     }
                     catch (Exception e) when (!(e is OperationCanceledException))
                     {
                         Debug.LogWarning($"GraspLook twin {url}: {e.Message}");
+                        // a handshake refused while offering the compact encoding: the next try offers none
+                        if (!opened && compactEncoding) offerCompact = !offerCompact;
                     }
                     catch (OperationCanceledException) { }
                     finally
@@ -96,10 +110,12 @@ namespace GraspLook.Twin
             }
         }
 
-        private async Task ReceiveLoopAsync(ClientWebSocket socket, CancellationToken cancel)
+        private async Task ReceiveLoopAsync(ClientWebSocket socket, bool compact, CancellationToken cancel)
         {
             var buffer = new byte[64 * 1024];
             var message = new System.IO.MemoryStream();
+            var deltas = new CompactDeltaDecoder();
+            var parts = new FramePartAssembler();
             while (socket.State == WebSocketState.Open)
             {
                 var result = await socket.ReceiveAsync(new ArraySegment<byte>(buffer), cancel);
@@ -108,6 +124,31 @@ namespace GraspLook.Twin
                 if (!result.EndOfMessage) continue;
                 byte[] bytes = message.ToArray();
                 message.SetLength(0);
+                if (result.MessageType == WebSocketMessageType.Binary && compact && FramePartAssembler.IsPart(bytes))
+                {
+                    bytes = parts.Add(bytes);   // a compact connection's video comes in parts
+                    if (bytes == null) continue;
+                }
+                if (result.MessageType == WebSocketMessageType.Binary && compact && !CompactCodec.IsVideo(bytes))
+                {
+                    try
+                    {
+                        var decoded = CompactCodec.Decode(bytes);
+                        object kind;
+                        decoded.TryGetValue("type", out kind);
+                        if ((kind as string) == "state" || (kind as string) == "objects")
+                        {
+                            decoded = deltas.Apply(decoded);   // a whole state, or null after objects
+                            if (decoded == null) continue;
+                        }
+                        _inbox.Enqueue(Parse(CompactCodec.ToJson(decoded)));
+                    }
+                    catch (Exception e) when (e is FormatException || e is JsonException)
+                    {
+                        Debug.LogWarning($"GraspLook twin {url}: unreadable compact message: {e.Message}");
+                    }
+                    continue;
+                }
                 if (result.MessageType == WebSocketMessageType.Binary)
                 {
                     VideoFrame frame;

@@ -209,6 +209,32 @@ namespace GraspLook.Twin
         [JsonProperty("trial")] public JObject Trial;
     }
 
+    // The compact encoding (grasplook.msgpack, docs/protocol.md): a state holds only the fields that
+    // changed since the previous one (all of them when Full); objects come in ObjectsMessage.
+    // TwinCompact.cs merges both back into a whole State.
+    [TwinSchema("CompactState")]
+    public sealed class CompactState
+    {
+        [JsonProperty("type")] public string Type = "state";
+        [JsonProperty("seq")] public long Seq;
+        [JsonProperty("t")] public double T;
+        [JsonProperty("full")] public bool Full;
+        [JsonProperty("robot")] public JObject Robot;            // changed fields of State.robot
+        [JsonProperty("teleop")] public JObject Teleop;          // changed fields of State.teleop
+        [JsonProperty("perception")] public JObject Perception;  // changed fields of State.perception
+        [JsonProperty("trial")] public JObject Trial;
+    }
+
+    [TwinSchema("ObjectsMessage")]
+    public sealed class ObjectsMessage
+    {
+        [JsonProperty("type")] public string Type = "objects";
+        [JsonProperty("t")] public double T;          // each object's age is its age at T
+        [JsonProperty("full")] public bool Full;      // all of them: replace the table
+        [JsonProperty("objects")] public List<ObjectTwin> Objects;
+        [JsonProperty("removed")] public List<int> Removed;
+    }
+
     [TwinSchema("Ack")]
     public sealed class Ack
     {

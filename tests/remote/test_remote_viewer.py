@@ -1,0 +1,113 @@
+"""The browser viewer over WebRTC across the test network: headless Chromium in the operator's
+namespace opens https://GATEWAY/?remote=1 (the gateway serves the viewer and takes its offer),
+under `continental`; the arm is drawn and the banner shows the link's figures.
+
+Root, Debian's chromium and chromium-driver; skipped with the reason elsewhere. About 30 s of a
+browser drawing on the CPU: `make test-wan` runs it (WAN_PROFILES set), `make test` does not."""
+
+import json
+import os
+import re
+import shutil
+import tempfile
+import threading
+from pathlib import Path
+
+import pytest
+
+from grasplook.config import Settings
+from tests.net import netns
+from tests.net.impairment import PROFILES
+from tests.remote.cell import Cell
+from tests.remote.observer import StateObserver
+from tests.web.viewer_helpers import arm_pixels, wait_for
+
+CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
+pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.timeout(150),
+              pytest.mark.skipif("WAN_PROFILES" not in os.environ, reason="`make test-wan` runs it (WAN_PROFILES)"),
+              pytest.mark.skipif(netns.available() is not None, reason=str(netns.available())),
+              pytest.mark.skipif(not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()),
+                                 reason=f"needs {CHROMIUM} and {CHROMEDRIVER} (make system-deps)")]
+
+
+def chromium():
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    profile = tempfile.mkdtemp(prefix="grasplook-remote-chromium-")
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage",
+                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--window-size=1280,800",
+                 f"--user-data-dir={profile}",
+                 "--ignore-certificate-errors",  # the cell's self-signed certificate
+                 # host candidates as addresses, not mDNS names (aiortc cannot resolve .local)
+                 "--disable-features=WebRtcHideLocalIpsWithMdns"):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    return webdriver.Chrome(options=options, service=Service(CHROMEDRIVER)), profile
+
+
+def test_the_viewer_over_webrtc_under_continental(tmp_path):
+    p = PROFILES["continental"]
+    outcome = {}
+    with netns.TwoPlaces(p, tag="wview", seed=5) as net, \
+            Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP,
+                 extra_env={"GRASPLOOK_REMOTE__ALLOW_VIEWERS": "true"}) as cell:
+        observer = StateObserver(cell.daemon.twin_url, cell.cafile, namespace=net.cell).start()
+        page = cell.whip_url.removesuffix("/webrtc") + "/?remote=1"
+
+        def browse():  # chromedriver and Chromium start inside the operator's namespace
+            try:
+                with netns.inside(net.operator):
+                    driver, profile = chromium()
+                try:
+                    driver.set_page_load_timeout(30)
+                    driver.get(page)
+                    wait_for(driver, "window.grasplookViewer && window.grasplookViewer.twin.status === 'connected'",
+                             30)
+                    wait_for(driver, "window.grasplookViewer.sceneError === null && "
+                                     "window.grasplookViewer.scene.lastJointPositions.length === 7", 30)
+                    wait_for(driver, "window.grasplookViewer.twin.statesReceived > 50", 20)
+                    wait_for(driver, "/RTT [0-9]/.test((document.getElementById('link-banner') || {}).textContent)", 20)
+                    # the banner and the link it shows, read at one instant (the transport keeps it)
+                    outcome["banner"], link = driver.execute_script(
+                        "return [document.getElementById('link-banner').textContent,"
+                        " JSON.stringify(window.grasplookViewer.twin._ws.link)]")
+                    outcome["link"] = json.loads(link)
+                    outcome["states"] = driver.execute_script("return window.grasplookViewer.twin.statesReceived")
+                    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+                    shot = SCREENSHOTS / "remote-viewer-continental.png"
+                    driver.save_screenshot(str(shot))
+                    outcome["arm_pixels"] = arm_pixels(shot)
+                finally:
+                    driver.quit()
+                    shutil.rmtree(profile, ignore_errors=True)
+            except BaseException as exc:  # re-raised in the test
+                outcome["error"] = exc
+
+        thread = threading.Thread(target=browse, name="remote-viewer")
+        thread.start()
+        thread.join(120)
+        observer.stop()
+        gateway_log = cell.gateway_text()
+    if "error" in outcome:
+        raise AssertionError(f"the viewer over WebRTC failed; gateway log:\n{gateway_log[-3000:]}") \
+            from outcome["error"]
+    assert outcome["states"] > 20
+    assert outcome["arm_pixels"] > 2000, "the arm is not drawn"
+    # The banner shows the link's figures, as state.link has them: the round trip never below the
+    # path's (above it by the browser's own time too: headless Chromium draws the scene on the CPU
+    # here, and echoes the gateway's pings between frames), "link degraded" exactly when it is.
+    match = re.fullmatch(r"(link degraded · )?WebRTC · RTT ([0-9.]+) ms · loss (–|[0-9.]+ %) · (–|[0-9]+ kbit/s)",
+                         outcome["banner"])
+    assert match is not None, outcome["banner"]
+    rtt_ms = float(match.group(2))
+    assert rtt_ms >= p.rtt_s * 1e3 - 2 * p.rtt_jitter_s * 1e3, outcome["banner"]
+    link = outcome["link"]
+    assert link["loss"] is None and match.group(3) == "–"  # a viewer sends no haptic packets to count
+    assert bool(match.group(1)) == link["degraded"] == (link["rtt_ms"] > Settings().remote.degraded_rtt_ms)
+    assert "connected as viewer" in gateway_log
+    print(f"the viewer's banner under continental: {outcome['banner']!r}")
