@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_cycle.py [--seconds 60] [--perception off|on] [--hogs 0|2]
                                           [--fifo on|off] [--detector-in-thread] [--json FILE]
-                                          [--operator haptic|xr] [--xr-rate 90]
+                                          [--operator haptic|xr|webrtc] [--xr-rate 90]
                                           [--cameras FPS [--record-hz HZ]]
 
 Processes, as on a lab PC: the mock UR3e controller (bench/_cycle_robot.py: `MockRobot` with
@@ -109,8 +109,11 @@ def wait_for(predicate, timeout_s: float, what: str) -> None:
         time.sleep(0.05)
 
 
+TLS: dict = {}  # --operator webrtc: the daemon serves TLS; "context" trusts its certificate
+
+
 def health(url: str) -> dict:
-    with urllib.request.urlopen(url, timeout=5) as response:
+    with urllib.request.urlopen(url, timeout=5, context=TLS.get("context")) as response:
         return json.loads(response.read())
 
 
@@ -160,10 +163,19 @@ def stop_operator(operator: subprocess.Popen | None) -> dict | None:
         return {"unparsed": lines[-1]}
 
 
+WEBRTC_TOKEN = "bench-cycle-webrtc-token"
+
+
 def start_operator(args: argparse.Namespace, endpoints: dict, env: dict) -> subprocess.Popen:
     if args.operator == "xr":  # a browser: normal priority, its replies read
         return subprocess.Popen([sys.executable, str(ROOT / "bench" / "_xr_sender.py"), endpoints["twin_url"],
                                  "--rate", str(args.xr_rate)], env=env, stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    if args.operator == "webrtc":  # the same sender, its packets through the gateway (the twin port's /webrtc)
+        whip = endpoints["twin_url"].replace("wss://", "https://").removesuffix("/twin") + "/webrtc"
+        return subprocess.Popen([sys.executable, "-m", "grasplook", "mock", "haptic", "--webrtc", whip,
+                                 "--token", WEBRTC_TOKEN, "--cafile", TLS["cafile"], "--motion", "circle",
+                                 "--rate", "500", "--loops", "0", "--realtime-priority", str(args.haptic_priority)],
+                                cwd=ROOT)
     udp_port = endpoints["haptic_udp"].rsplit(":", 1)[1]
     return subprocess.Popen([sys.executable, "-m", "grasplook", "mock", "haptic", "--port", udp_port,
                              "--motion", "circle", "--rate", "500", "--loops", "0",
@@ -195,6 +207,18 @@ def run(args: argparse.Namespace) -> dict:
            "GRASPLOOK_PERCEPTION__WEIGHTS": str(SHIPPED_WEIGHTS), "GRASPLOOK_PERCEPTION__SCORE_THRESHOLD": "0.25"}
     if args.cameras > 0:
         env["GRASPLOOK_VIDEO"] = video_env(args.cameras, args.record_hz)
+    if args.operator == "webrtc":  # TLS, a token and the gateway beside the daemon (docs/remote.md)
+        import ssl
+
+        from grasplook.twin.tls import make_cert
+
+        cert, key = make_cert(["127.0.0.1", "localhost"], tmp / "tls")
+        TLS["cafile"] = str(cert)
+        TLS["context"] = ssl.create_default_context(cafile=str(cert))
+        TLS["context"].check_hostname = False
+        env.update({"GRASPLOOK_SECURITY__CONTROL_TOKEN": WEBRTC_TOKEN, "GRASPLOOK_TWIN__TLS_CERT": str(cert),
+                    "GRASPLOOK_TWIN__TLS_KEY": str(key), "GRASPLOOK_REMOTE__ENABLED": "true",
+                    "GRASPLOOK_REMOTE__PORT": "0"})
     if args.detector_in_thread:
         env["GRASPLOOK_PERCEPTION__DETECTOR_PROCESS"] = "false"
         env["GRASPLOOK_CAMERA__MOCK__RENDER_PROCESS"] = "false"
@@ -313,10 +337,12 @@ def main() -> None:
                              "stale limit and teleop disengages: the operator's side, not the daemon)")
     parser.add_argument("--detector-in-thread", action="store_true",
                         help="detector and renderer in the daemon's perception thread (torch in the daemon)")
-    parser.add_argument("--operator", choices=("haptic", "xr"), default="haptic",
+    parser.add_argument("--operator", choices=("haptic", "xr", "webrtc"), default="haptic",
                         help="haptic (default): `grasplook mock haptic`, 500 Hz UDP at --haptic-priority; xr: a WebXR "
                              "controller on the twin websocket (bench/_xr_sender.py: select_input xr, then xr_input "
-                             "at --xr-rate, normal priority, as a browser)")
+                             "at --xr-rate, normal priority, as a browser); webrtc: the haptic sender over WebRTC "
+                             "(`mock haptic --webrtc`), the daemon with TLS, a token and [remote] enabled, so the "
+                             "gateway runs beside it")
     parser.add_argument("--xr-rate", type=float, default=90.0,
                         help="with --operator xr: xr_input per second, a headset's frame rate (72-90 Hz; default 90)")
     parser.add_argument("--cameras", type=float, default=0.0, metavar="FPS",

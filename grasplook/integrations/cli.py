@@ -31,6 +31,12 @@ def add_commands(subparsers) -> None:
                         help="send UDP datagrams here (default 127.0.0.1:5005)")
     target.add_argument("--tcp", type=_host_port, metavar="HOST:PORT", default=None,
                         help="send a length-prefixed TCP stream here instead (e.g. 127.0.0.1:5006)")
+    target.add_argument("--webrtc", default=None, metavar="WHIP_URL",
+                        help="reach a cell elsewhere over WebRTC (https://HOST:PORT/webrtc, docs/remote.md); "
+                             "with --token or --token-file")
+    haptic.add_argument("--token", default=None, help="--webrtc: the cell's control token")
+    haptic.add_argument("--token-file", default=None, metavar="FILE", help="--webrtc: read the token from FILE")
+    haptic.add_argument("--cafile", default=None, metavar="FILE", help="--webrtc: the cell's certificate, pinned")
     haptic.add_argument("--device", type=int, default=None, metavar="INDEX",
                         help="device index when several are connected (default: the first)")
     haptic.add_argument("--rate", type=float, default=None, metavar="HZ",
@@ -126,7 +132,11 @@ def _run_haptic(args: argparse.Namespace) -> int:
     if args.seconds is not None and not 0.0 < args.seconds <= 3600.0:
         raise UsageError("--seconds: must be more than 0 and at most 3600")
     passivity = args.passivity or _configured_passivity(args.config)
-    transport, (host, port) = ("tcp", args.tcp) if args.tcp else ("udp", args.udp or ("127.0.0.1", 5005))
+    connector = _webrtc_connector(args)
+    if connector is not None:   # a local UDP port that the link carries to the cell
+        transport, (host, port) = "udp", connector.start()
+    else:
+        transport, (host, port) = ("tcp", args.tcp) if args.tcp else ("udp", args.udp or ("127.0.0.1", 5005))
     device = _simulated_device(args) if args.simulate else _omega7(args)
     recorder = stream = health = None
     if args.csv:
@@ -168,6 +178,8 @@ def _run_haptic(args: argparse.Namespace) -> int:
             health.close()
         if stream is not None:
             stream.close()
+        if connector is not None:
+            connector.stop()
     energy = bridge.passivity.status()
     print(f"sent {sent} haptic packets from {bridge.device.name} to {host}:{port} over {transport} at "
           f"{bridge.rate_hz:.0f} Hz; {bridge.sender.received} force replies received, {bridge.sender.rejected} "
@@ -176,6 +188,29 @@ def _run_haptic(args: argparse.Namespace) -> int:
     if recorder is not None:
         print(f"{recorder.rows} cycles recorded to {args.csv}")
     return 0
+
+
+def _webrtc_connector(args: argparse.Namespace):
+    """`grasplook remote connect` as a child, for --webrtc (None without it)."""
+    from grasplook.errors import UsageError
+
+    if args.webrtc is None:
+        if args.token or args.token_file:
+            raise UsageError("--token: only with --webrtc")
+        return None
+    token = args.token
+    if args.token_file:
+        try:
+            token = open(args.token_file).read().strip()
+        except OSError as exc:
+            raise UsageError(f"--token-file: {exc.strerror}: {args.token_file}") from None
+    if not token:
+        raise UsageError("--webrtc: needs --token or --token-file (the cell's control token)")
+    if not args.webrtc.startswith("https://"):
+        raise UsageError(f"--webrtc: {args.webrtc} is not https:// (the token travels with the offer)")
+    from grasplook.remote.connect import ConnectorProcess
+
+    return ConnectorProcess(args.webrtc, token, args.cafile)
 
 
 def _configured_passivity(path: str | None) -> str:

@@ -175,6 +175,10 @@ def _add_haptic(devices) -> None:
     p.add_argument("--host", default="127.0.0.1", help="server address (default 127.0.0.1)")
     p.add_argument("--port", type=_port, default=None, help="server port (default: the [haptic] UDP / TCP port)")
     p.add_argument("--tcp", action="store_true", help="send over TCP instead of UDP")
+    p.add_argument("--webrtc", default=None, metavar="WHIP_URL",
+                   help="reach a cell elsewhere over WebRTC (https://HOST:PORT/webrtc) with --token (docs/remote.md)")
+    p.add_argument("--token", default=None, help="--webrtc: the cell's control token")
+    p.add_argument("--cafile", default=None, help="--webrtc: the cell's certificate, pinned")
     p.add_argument("--motion", default="reach",
                    help="reach, survey, circle, hold, wall (push into the floor), or a CSV file "
                         "t,x,y,z,gripper,buttons (default reach)")
@@ -210,6 +214,14 @@ def _run_haptic(args: argparse.Namespace) -> int:
         raise UsageError(f"--motion: {exc}") from None
     defaults = HapticSettings()
     port = args.port if args.port is not None else (defaults.tcp_port if args.tcp else defaults.udp_port)
+    host, connector = args.host, None
+    if args.webrtc is not None:
+        if args.tcp or not args.token or not args.webrtc.startswith("https://"):
+            raise UsageError("--webrtc: needs an https:// URL and --token, and no --tcp")
+        from grasplook.remote.connect import ConnectorProcess
+
+        connector = ConnectorProcess(args.webrtc, args.token, args.cafile)
+        host, port = connector.start()
 
     force_log = None
     if args.forces_csv is not None:
@@ -226,7 +238,7 @@ def _run_haptic(args: argparse.Namespace) -> int:
 
             raise_priority(args.realtime_priority)
         await asyncio.sleep(args.delay)
-        return await play(motion, args.host, port, transport="tcp" if args.tcp else "udp", rate_hz=args.rate,
+        return await play(motion, host, port, transport="tcp" if args.tcp else "udp", rate_hz=args.rate,
                           loops=None if args.loops == 0 else args.loops, on_reply=force_log,
                           re_engage=args.re_engage)
 
@@ -242,6 +254,8 @@ def _run_haptic(args: argparse.Namespace) -> int:
     finally:
         if force_log is not None:
             force_log.close()
+        if connector is not None:
+            connector.stop()
 
 
 # --- camera ------------------------------------------------------------------------------

@@ -21,6 +21,50 @@ def add_commands(subparsers) -> None:
     gateway.add_argument("--ready-file", type=Path, default=None,
                          help="write {\"whip_url\": ...} here once listening (for scripts and tests)")
     gateway.set_defaults(func=_gateway)
+    connect = commands.add_parser(
+        "connect", help="a haptic device's end of the link: a local UDP port over WebRTC to the cell",
+        description="Offer a peer connection to the cell's gateway (WHIP) and carry the datagrams sent to a local "
+                    "UDP port on the `haptic` channel, the replies back: point `haptic-bridge --udp` or `mock haptic` "
+                    "at it (both also start one themselves with --webrtc).")
+    connect.add_argument("whip_url", metavar="WHIP_URL", help="the cell's offer URL, https://HOST:PORT/webrtc")
+    secret = connect.add_mutually_exclusive_group(required=True)
+    secret.add_argument("--token", default=None, help="the cell's control token")
+    secret.add_argument("--token-file", type=Path, default=None, help="read the control token from this file")
+    connect.add_argument("--cafile", default=None, help="the cell's certificate, pinned (a self-signed cell)")
+    connect.add_argument("--listen", default="127.0.0.1:5005", metavar="HOST:PORT",
+                         help="the local UDP port the device sends to (default 127.0.0.1:5005; port 0: any free)")
+    connect.add_argument("--ice-servers", default=None, metavar="JSON",
+                         help='STUN/TURN servers, e.g. \'[{"urls": ["turn:turn.example.org:3478"], "username": "u", '
+                              '"credential": "c"}]\'')
+    connect.add_argument("--relay-only", action="store_true", help="use TURN relay candidates only")
+    connect.add_argument("--ready-file", type=Path, default=None,
+                         help="write {\"udp\": \"HOST:PORT\"} here once connected (for scripts and tests)")
+    connect.set_defaults(func=_connect)
+
+
+def _connect(args: argparse.Namespace) -> int:
+    from grasplook.errors import UsageError
+    from grasplook.remote.connect import Endpoint, run_connect
+
+    try:
+        token = args.token if args.token is not None else args.token_file.read_text().strip()
+    except OSError as exc:
+        raise UsageError(f"--token-file: {exc.strerror}: {args.token_file}") from None
+    if not token:
+        raise UsageError("--token: the control token is empty")
+    if not args.whip_url.startswith("https://"):
+        raise UsageError(f"WHIP_URL: {args.whip_url} is not https:// (the token travels with the offer)")
+    host, _, port = args.listen.rpartition(":")
+    if not host or not port.isdigit() or int(port) > 65535:
+        raise UsageError(f"--listen: expected HOST:PORT, got {args.listen!r}")
+    try:
+        ice = tuple(json.loads(args.ice_servers)) if args.ice_servers else ()
+    except ValueError as exc:
+        raise UsageError(f"--ice-servers: not JSON: {exc}") from None
+    if args.relay_only and not ice:
+        raise UsageError("--relay-only: needs --ice-servers with a TURN server")
+    endpoint = Endpoint(args.whip_url, token, args.cafile, ice, args.relay_only)
+    return run_connect(endpoint, host=host, port=int(port), ready_file=args.ready_file)
 
 
 def _gateway(args: argparse.Namespace) -> int:

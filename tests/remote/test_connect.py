@@ -1,0 +1,59 @@
+"""The haptic device's end of the link: `haptic-bridge --webrtc` and `mock haptic --webrtc` start
+`grasplook remote connect` and reach a cell's gateway over WebRTC (loopback here).
+
+The simulated Omega.7 pushes into the cell's floor through the link: the force replies and the
+wall model (GLW1, the walls rendered at the handle) come back over the `haptic` channel, and the
+cell engaged on the press and disengaged on the release the bridge sends when it stops."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+
+import pytest
+
+from tests.e2e.daemon import engage_events_in
+from tests.e2e.test_kinesthetic_e2e import FLOOR_Z_M
+from tests.remote.cell import Cell
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def cell(tmp_path_factory):
+    with Cell(tmp_path_factory.mktemp("connect"), extra_env={"GRASPLOOK_WORKSPACE__FLOOR_Z_M": f"{FLOOR_Z_M:.4f}",
+                                                             "GRASPLOOK_PERCEPTION__ENABLED": "false",
+                                                             "GRASPLOOK_HAPTIC__STALE_S": "0.5"}) as c:
+        yield c
+
+
+def grasplook(*args: str, timeout_s: float = 90.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "grasplook", *args], capture_output=True, text=True,
+                          timeout=timeout_s)
+
+
+def test_the_bridge_over_webrtc_feels_the_floor_rendered_at_the_handle(cell, tmp_path):
+    rows = tmp_path / "bridge.csv"
+    done = grasplook("haptic-bridge", "--simulate", "--motion", "floor", "--seconds", "3", "--rate", "500",
+                     "--csv", str(rows), "--webrtc", cell.whip_url, "--token", cell.token, "--cafile", cell.cafile)
+    assert done.returncode == 0, done.stderr[-3000:]
+    table = list(csv.DictReader(rows.open()))
+    assert max(float(r["fz_n"]) for r in table) > 1.0                 # the floor, through the link
+    assert max(float(r["local_fz_n"]) for r in table) > 1.0           # the wall model came back: rendered here
+    assert "force replies received" in done.stdout
+    events = engage_events_in(cell.daemon.log())
+    assert "engaged" in events and events[-1] != "engaged"           # pressed, then released on exit
+
+
+def test_mock_haptic_over_webrtc_and_its_refusals(cell):
+    done = grasplook("mock", "haptic", "--motion", "hold", "--webrtc", cell.whip_url, "--token", cell.token,
+                     "--cafile", cell.cafile)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "sent" in done.stdout
+    wrong = grasplook("haptic-bridge", "--simulate", "--seconds", "1", "--webrtc", cell.whip_url,
+                      "--token", "not-the-token", "--cafile", cell.cafile)
+    assert wrong.returncode != 0 and "401" in wrong.stderr            # the cell's refusal, said
+    plain = grasplook("haptic-bridge", "--simulate", "--webrtc", cell.whip_url.replace("https", "http"),
+                      "--token", cell.token)
+    assert plain.returncode == 2 and "https://" in plain.stderr
