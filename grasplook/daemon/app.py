@@ -175,7 +175,8 @@ class Application:
         self.twin = TwinServer(s.twin, s.security, hello=self.views.hello, state=self.views.state,
                                on_command=commands, health=self.views.health, metrics=lambda: render(self.registry),
                                on_xr_input=lambda number, message: xr.handle(number, message, time.monotonic()),
-                               on_disconnect=xr.forget, http_handler=self.gateway_relay)
+                               on_disconnect=xr.forget, http_handler=self.gateway_relay,
+                               more_metrics=self.gateway_relay.metrics if self.gateway_relay is not None else None)
         self.twin.camera_ids = self.video.ids
 
     def _build_perception(self) -> None:

@@ -15,6 +15,8 @@ before a release and a press.
 from __future__ import annotations
 
 import asyncio
+import ipaddress
+import itertools
 import logging
 import secrets
 import ssl
@@ -25,6 +27,7 @@ from typing import Any
 from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
 from websockets.exceptions import InvalidHandshake
 
+from grasplook.remote import metrics
 from grasplook.remote.link import LinkMeter
 from grasplook.remote.peer import DaemonAddress, Peer
 from grasplook.remote.settings import RemoteSettings
@@ -32,6 +35,8 @@ from grasplook.remote.whip import Delete, Offer, answer, route
 from grasplook.twin.http_front import REQUEST_TIMEOUT_S, HttpRequest, HttpResponse, RequestReader
 
 log = logging.getLogger("grasplook.remote")
+
+METRICS_PATH = "/metrics"
 
 
 def ice_configuration(settings: RemoteSettings) -> RTCConfiguration:
@@ -58,6 +63,14 @@ def viewer_file(path: str) -> HttpResponse:
     return HttpResponse(HTTPStatus.OK.value, found[0], found[1])
 
 
+def is_loopback(peername: Any) -> bool:
+    """Whether a TCP peer (asyncio's peername) is on this host."""
+    try:
+        return ipaddress.ip_address(peername[0]).is_loopback
+    except (TypeError, IndexError, ValueError):
+        return False
+
+
 def sctp_queued(pc: RTCPeerConnection) -> int:
     """Chunks the association holds back for its congestion window (aiortc's _outbound_queue)."""
     return len(getattr(pc.sctp, "_outbound_queue", ()))
@@ -75,6 +88,9 @@ class Gateway:
         self._tasks: set[asyncio.Task] = set()
         self.port = settings.port
         self.refused: dict[int, int] = {}  # HTTP status -> count
+        self.numbers: dict[str, int] = {}  # peer id -> the order it connected in (its /metrics label)
+        self._next_number = itertools.count(1)
+        self._registry = metrics.make_registry(self)
 
     @property
     def whip_url(self) -> str:
@@ -101,6 +117,7 @@ class Gateway:
     async def _connection(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         request_reader = RequestReader(self.settings.max_offer_bytes)
         response: HttpResponse | None = None
+        local = is_loopback(writer.get_extra_info("peername"))
         try:
             async with asyncio.timeout(REQUEST_TIMEOUT_S):
                 while response is None:
@@ -111,7 +128,7 @@ class Gateway:
                     if isinstance(outcome, HttpResponse):
                         response = outcome
                     elif isinstance(outcome, HttpRequest):
-                        response = await self.handle(outcome)
+                        response = await self.handle(outcome, local=local)
         except TimeoutError:
             response = HttpResponse.text(HTTPStatus.REQUEST_TIMEOUT.value, "request not complete in time")
         except (ConnectionError, ssl.SSLError):
@@ -127,10 +144,13 @@ class Gateway:
                     pass
             writer.close()
 
-    async def handle(self, request: HttpRequest) -> HttpResponse:
+    async def handle(self, request: HttpRequest, *, local: bool = False) -> HttpResponse:
         """One signalling request (also the daemon's relay for POST /webrtc on the twin's port),
-        or GET of a viewer file: the viewer at https://GATEWAY/?remote=1 needs no other port."""
+        GET of a viewer file (the viewer at https://GATEWAY/?remote=1 needs no other port), or
+        GET /metrics from this host (*local*: the daemon folds them into its own)."""
         if request.method == "GET":
+            if local and request.path.split("?", 1)[0] == METRICS_PATH:
+                return HttpResponse(HTTPStatus.OK.value, metrics.render(self._registry), metrics.CONTENT_TYPE)
             return viewer_file(request.path)
         routed = route(request, token=self._token, allow_viewers=self.settings.allow_viewers)
         if isinstance(routed, Offer):
@@ -168,6 +188,7 @@ class Gateway:
         pc.on("datachannel", peer.add_channel)
         pc.on("connectionstatechange", lambda: self._state_changed(peer_id, pc))
         self.peers[peer_id] = (peer, pc)
+        self.numbers[peer_id] = next(self._next_number)
         self._spawn(self._watch(peer), f"remote-watch-{peer_id[:8]}")
         await pc.setLocalDescription(await pc.createAnswer())  # gathers every candidate: no trickle
         log.info("peer %s connected as %s", peer_id[:8], offer.role)
@@ -204,6 +225,7 @@ class Gateway:
 
     async def end(self, peer_id: str, why: str) -> None:
         entry = self.peers.pop(peer_id, None)
+        self.numbers.pop(peer_id, None)
         if entry is None:
             return
         peer, pc = entry

@@ -3,7 +3,10 @@
 Runs in the daemon's process (no aiortc, no DTLS or SCTP: one TLS request per offer to the
 gateway, nothing per packet). The gateway decides everything (token, SDP, size: whip.py), so a
 remote client gets the same answers on either port; anything but /webrtc is 404 here and never
-leaves this process. The spine hands `relay_handler(settings)` to TwinServer(http_handler=...).
+leaves this process. The daemon's `GET /metrics` also asks the gateway for its own families
+(`metrics()`: the peers' link figures, grasplook/remote/metrics.py).
+
+The spine hands `relay_handler(settings)` to TwinServer(http_handler=...).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ log = logging.getLogger("grasplook.remote")
 FORWARDED_HEADERS = ("content-type", "authorization")
 ANSWER_TIMEOUT_S = 8.0  # the gateway gathers every ICE candidate before it answers (TURN: seconds)
 MAX_ANSWER_BYTES = 65536
+METRICS_TIMEOUT_S = 1.0  # a scrape waits no longer for the gateway's half
 
 
 def parse_response(raw: bytes) -> HttpResponse | None:
@@ -51,25 +55,42 @@ class GatewayRelay:
         path = request.path.split("?", 1)[0]
         if path != WHIP_PATH and not path.startswith(WHIP_PATH + "/"):
             return HttpResponse.text(HTTPStatus.NOT_FOUND.value, f"{request.method} {path}: not served here")
-        head = [f"{request.method} {path} HTTP/1.1", f"Host: {self.host}:{self.port}",
-                f"Content-Length: {len(request.body)}", "Connection: close"]
-        head += [f"{name}: {request.headers[name]}" for name in FORWARDED_HEADERS if name in request.headers]
+        headers = [f"{name}: {request.headers[name]}" for name in FORWARDED_HEADERS if name in request.headers]
         try:
-            async with asyncio.timeout(ANSWER_TIMEOUT_S):
-                reader, writer = await asyncio.open_connection(self.host, self.port, ssl=self._ssl)
-                try:
-                    writer.write(("\r\n".join(head) + "\r\n\r\n").encode("latin-1") + request.body)
-                    raw = b""
-                    while (response := parse_response(raw)) is None:
-                        data = await reader.read(65536)
-                        if not data or len(raw) > MAX_ANSWER_BYTES:
-                            raise ConnectionError("the gateway's answer ended early")
-                        raw += data
-                finally:
-                    writer.close()
+            return await self._exchange(request.method, path, headers, request.body)
         except (OSError, TimeoutError, ValueError, ssl.SSLError) as exc:
             log.warning("WebRTC gateway at %s:%d: %s", self.host, self.port, exc)
             return HttpResponse.text(HTTPStatus.BAD_GATEWAY.value, "the WebRTC gateway does not answer")
+
+    async def metrics(self) -> bytes:
+        """The gateway's /metrics (its peers' link figures) for the daemon's own, and whether it answered."""
+        try:
+            response = await self._exchange("GET", "/metrics", [], b"", timeout_s=METRICS_TIMEOUT_S)
+            reachable = response.status == HTTPStatus.OK.value
+        except (OSError, TimeoutError, ValueError, ssl.SSLError) as exc:
+            log.debug("WebRTC gateway's /metrics: %s", exc)
+            reachable = False
+        head = (b"# HELP grasplook_remote_gateway_reachable 1 when the WebRTC gateway answered this scrape\n"
+                b"# TYPE grasplook_remote_gateway_reachable gauge\n"
+                b"grasplook_remote_gateway_reachable %d\n" % reachable)
+        return head + (response.body if reachable else b"")
+
+    async def _exchange(self, method: str, path: str, headers: list[str], body: bytes, *,
+                        timeout_s: float = ANSWER_TIMEOUT_S) -> HttpResponse:
+        head = [f"{method} {path} HTTP/1.1", f"Host: {self.host}:{self.port}", f"Content-Length: {len(body)}",
+                "Connection: close", *headers]
+        async with asyncio.timeout(timeout_s):
+            reader, writer = await asyncio.open_connection(self.host, self.port, ssl=self._ssl)
+            try:
+                writer.write(("\r\n".join(head) + "\r\n\r\n").encode("latin-1") + body)
+                raw = b""
+                while (response := parse_response(raw)) is None:
+                    data = await reader.read(65536)
+                    if not data or len(raw) > MAX_ANSWER_BYTES:
+                        raise ConnectionError("the gateway's answer ended early")
+                    raw += data
+            finally:
+                writer.close()
         return response
 
 

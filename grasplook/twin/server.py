@@ -27,7 +27,7 @@ import logging
 import ssl
 import time
 from http import HTTPStatus
-from typing import Any, Callable
+from typing import Any, Awaitable, Callable
 
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
@@ -76,7 +76,7 @@ class TwinServer:
                  state: Callable[[], dict], on_command: CommandHandler, health: Callable[[], dict],
                  metrics: Callable[[], tuple[bytes, str]], on_xr_input: XrInputHandler | None = None,
                  on_disconnect: Callable[[int], None] | None = None, http_handler: HttpHandler | None = None,
-                 max_http_body_bytes: int = 16384) -> None:
+                 max_http_body_bytes: int = 16384, more_metrics: Callable[[], Awaitable[bytes]] | None = None) -> None:
         self.settings = settings
         # Requests other than GET (POST /webrtc, DELETE: grasplook/remote/relay.py); None: 405.
         self._http_handler = http_handler
@@ -90,6 +90,7 @@ class TwinServer:
         self._on_command = on_command
         self._health = health
         self._metrics = metrics
+        self._more_metrics = more_metrics  # another process's families, appended (the WebRTC gateway's)
         self.clients: set[Client] = set()
         #: The cameras' ids in the hello's order (set by the spine); index = position.
         self.camera_ids: tuple[str, ...] = ()
@@ -135,7 +136,7 @@ class TwinServer:
         await aio.close_server(server, timeout_s=2.0)  # each connection's close handshake is bounded by 1 s
 
     # --- HTTP --------------------------------------------------------------------------
-    def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
+    async def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
         path = request.path.split("?", 1)[0]
         if path == TWIN_PATH:
             if not origin_ok(request, self.settings.allowed_origins):
@@ -150,6 +151,8 @@ class TwinServer:
             return http_response(HTTPStatus.OK, body, "application/json")
         if path == "/metrics":
             body, content_type = self._metrics()
+            if self._more_metrics is not None:
+                body += await self._more_metrics()
             return http_response(HTTPStatus.OK, body, content_type)
         return static_response(path)
 

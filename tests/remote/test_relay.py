@@ -2,6 +2,7 @@
 to a gateway over loopback TLS and its answer back; everything else stays 404/405 there."""
 
 import asyncio
+import re
 import ssl
 import time
 
@@ -31,7 +32,8 @@ async def twin_and_gateway(tmp_path):
     twin = TwinServer(TwinSettings(port=0, tls_cert=str(cert), tls_key=str(key)), SecuritySettings(control_token=TOKEN),
                       hello=lambda authorized: {"type": "hello", "control": {"authorized": authorized}},
                       state=lambda: {"type": "state", "t": time.monotonic()}, on_command=lambda message: None,
-                      health=lambda: {"status": "ok"}, metrics=lambda: (b"", "text/plain"), http_handler=relay)
+                      health=lambda: {"status": "ok"}, metrics=lambda: (b"", "text/plain"), http_handler=relay,
+                      more_metrics=relay.metrics)
     await twin.start()
     gateway = Gateway(RemoteSettings(port=0), DaemonAddress(f"wss://127.0.0.1:{twin.port}/twin", ("127.0.0.1", 9),
                                                             client_ssl, TOKEN), token=TOKEN, ssl_context=server_ssl)
@@ -68,3 +70,44 @@ async def test_the_relay_says_when_no_gateway_answers():
     relay = GatewayRelay("127.0.0.1", 9, None)  # discard port: nothing listens
     answer = await relay(HttpRequest("POST", "/webrtc", {}, b"v=0"))
     assert answer.status == 502 and answer.body.count(b"\n") == 1
+    assert (await relay.metrics()).endswith(b"grasplook_remote_gateway_reachable 0\n")
+
+
+def sample(text: str, name: str, **labels: str) -> float | None:
+    """One sample's value from Prometheus text (labels in any order), or None."""
+    for line in text.splitlines():
+        match = re.fullmatch(rf"{name}(?:{{(.*)}})? (\S+)", line)
+        if match and dict(re.findall(r'(\w+)="([^"]*)"', match.group(1) or "")) == labels:
+            return float(match.group(2))
+    return None
+
+
+async def test_the_daemon_s_metrics_carry_the_gateway_s_peers_and_their_links(twin_and_gateway):
+    twin, gateway, cafile = twin_and_gateway
+    base = f"https://127.0.0.1:{twin.port}"
+
+    async def scrape() -> str:
+        return (await asyncio.to_thread(post, base + "/metrics", b"", {}, cafile, method="GET")).body.decode()
+
+    idle = await scrape()
+    assert sample(idle, "grasplook_remote_gateway_reachable") == 1.0
+    assert sample(idle, "grasplook_remote_peers", role="operator") == 0.0
+    op = RemoteOperator(base + "/webrtc", TOKEN, cafile, ice_servers=[])
+    await op.connect()
+    try:
+        deadline = time.monotonic() + 10
+        while (op.state or {}).get("link", {}).get("rtt_ms") is None and time.monotonic() < deadline:
+            op.send_haptic()
+            await asyncio.sleep(0.05)
+        busy = await scrape()
+        assert sample(busy, "grasplook_remote_peers", role="operator") == 1.0
+        rtt_s = sample(busy, "grasplook_remote_link_rtt_seconds", peer="1", role="operator")
+        assert rtt_s is not None and 0.0 < rtt_s < 0.05, busy                # the link's own figure, in seconds
+        assert sample(busy, "grasplook_remote_peer_haptic_in_total", peer="1", role="operator") > 0
+        assert op.location.split("/")[-1] not in busy                        # the connection id is not published
+    finally:
+        await op.close()
+    assert sample(await scrape(), "grasplook_remote_link_rtt_seconds", peer="1", role="operator") is None
+    # the gateway's own port faces the operator's network: its /metrics only for this host
+    assert (await gateway.handle(HttpRequest("GET", "/metrics", {}, b""), local=False)).status == 404
+    assert (await gateway.handle(HttpRequest("GET", "/metrics", {}, b""), local=True)).status == 200

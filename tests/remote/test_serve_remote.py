@@ -44,6 +44,12 @@ def test_serve_starts_the_gateway_relays_offers_and_stops_it(tmp_path):
         assert status == 401, (status, text)                     # the gateway's answer, through the twin's port
         status, text = post(url, b"not an offer", context, token=TOKEN)
         assert status == 400 and "\n" not in text.strip(), (status, text)
+        metrics_url = url.removesuffix("/webrtc") + "/metrics"
+        with urllib.request.urlopen(metrics_url, timeout=15, context=context) as response:
+            scraped = response.read().decode()
+        assert "grasplook_remote_gateway_reachable 1" in scraped           # the gateway's half of the scrape
+        assert 'grasplook_remote_requests_refused_total{status="401"} 1.0' in scraped
+        assert "grasplook_haptic_accepted_total" in scraped                # and the daemon's own
         os.kill(gateway_pid, 0)                                   # alive, a process of its own
         assert gateway_pid != daemon.process.pid
     finally:
