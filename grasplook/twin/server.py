@@ -52,6 +52,7 @@ from grasplook.twin.messages import (
 from grasplook.twin.server_clients import (
     REPLY_OUTBOX,
     Client,
+    TokenBucket,
     congested,
     decode_compact,
     error_message,
@@ -162,8 +163,8 @@ class TwinServer:
             await connection.close(1008, "the twin websocket is at /twin")
             return
         client = Client(connection, collections.deque(maxlen=self.settings.queue_size), authorized=not self._token,
-                         bucket=self.settings.command_rate_hz, bucket_t=time.monotonic(),
-                         input_bucket=self.settings.input_rate_hz, input_bucket_t=time.monotonic(),
+                         commands=TokenBucket(self.settings.command_rate_hz),
+                         inputs=TokenBucket(self.settings.input_rate_hz),
                          number=next(self._numbers),
                          encoder=DeltaEncoder() if connection.subprotocol == compact.SUBPROTOCOL else None)
         await connection.send(client.encode(self._hello(client.authorized)))
@@ -243,26 +244,6 @@ class TwinServer:
         client.states.append(state)
         client.wake.set()
 
-    def _rate_ok(self, client: Client) -> bool:
-        now = time.monotonic()
-        rate = self.settings.command_rate_hz
-        client.bucket = min(rate, client.bucket + (now - client.bucket_t) * rate)
-        client.bucket_t = now
-        if client.bucket < 1.0:
-            return False
-        client.bucket -= 1.0
-        return True
-
-    def _input_rate_ok(self, client: Client) -> bool:
-        now = time.monotonic()
-        rate = self.settings.input_rate_hz
-        client.input_bucket = min(rate, client.input_bucket + (now - client.input_bucket_t) * rate)
-        client.input_bucket_t = now
-        if client.input_bucket < 1.0:
-            return False
-        client.input_bucket -= 1.0
-        return True
-
     def _token_ok(self, token: str | None) -> bool:
         return bool(self._token) and token is not None and hmac.compare_digest(token.encode(), self._token.encode())
 
@@ -273,7 +254,7 @@ class TwinServer:
             else:
                 message = parse_client_message(frame)
         except MessageError as exc:
-            if not self._rate_ok(client):
+            if not client.commands.take(time.monotonic()):
                 self.counters["rate_limited"] += 1
                 return error_message(None, "rate_limited",
                                      f"more than {self.settings.command_rate_hz:g} messages per second")
@@ -281,7 +262,7 @@ class TwinServer:
             return error_message(exc.message_id, exc.code, str(exc))
         if isinstance(message, XrInput):
             return self._xr_input(client, message)
-        if not self._rate_ok(client):
+        if not client.commands.take(time.monotonic()):
             self.counters["rate_limited"] += 1
             return error_message(None, "rate_limited",
                                  f"more than {self.settings.command_rate_hz:g} messages per second")
@@ -314,7 +295,7 @@ class TwinServer:
 
     def _xr_input(self, client: Client, message: XrInput) -> dict | None:
         """A controller sample: needs control, like every command that moves the arm."""
-        if not self._input_rate_ok(client):
+        if not client.inputs.take(time.monotonic()):
             self.counters["rate_limited"] += 1
             return error_message(message.id, "rate_limited",
                                  f"more than {self.settings.input_rate_hz:g} xr_input per second")

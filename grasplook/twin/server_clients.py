@@ -35,6 +35,24 @@ class ClientStats:
 REPLY_OUTBOX = 64
 
 
+@dataclass
+class TokenBucket:
+    """*rate_hz* messages a second in bursts of up to *rate_hz*, full at first: `take()` says whether one may pass."""
+
+    rate_hz: float
+    tokens: float | None = None   # None: full
+    t_s: float = 0.0
+
+    def take(self, now_s: float) -> bool:
+        elapsed_s = now_s - self.t_s
+        self.tokens = self.rate_hz if self.tokens is None else min(self.rate_hz, self.tokens + elapsed_s * self.rate_hz)
+        self.t_s = now_s
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
+
+
 @dataclass(eq=False)  # identity hashing: clients live in a set
 class Client:
     connection: ServerConnection
@@ -48,10 +66,8 @@ class Client:
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     cameras: set[int] = field(default_factory=set)  # camera indices this client opted in to
     stats: ClientStats = field(default_factory=ClientStats)
-    bucket: float = 0.0
-    bucket_t: float = 0.0
-    input_bucket: float = 0.0   # xr_input messages have a bucket of their own (twin.input_rate_hz)
-    input_bucket_t: float = 0.0
+    commands: TokenBucket = field(default_factory=lambda: TokenBucket(0.0))  # twin.command_rate_hz
+    inputs: TokenBucket = field(default_factory=lambda: TokenBucket(0.0))    # xr_input's own: twin.input_rate_hz
     number: int = 0             # this connection's id (the xr_input source name)
     encoder: DeltaEncoder | None = None  # the compact encoding's stream (twin/deltas.py); None: JSON
 

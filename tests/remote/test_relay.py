@@ -96,14 +96,17 @@ async def test_the_daemon_s_metrics_carry_the_gateway_s_peers_and_their_links(tw
     await op.connect()
     try:
         deadline = time.monotonic() + 10
-        while (op.state or {}).get("link", {}).get("rtt_ms") is None and time.monotonic() < deadline:
+        while True:   # until the link's round trip is measured and the gateway has counted haptic packets
             op.send_haptic()
+            busy = await scrape()
+            rtt_s = sample(busy, "grasplook_remote_link_rtt_seconds", peer="1", role="operator")
+            haptic_in = sample(busy, "grasplook_remote_peer_haptic_in_total", peer="1", role="operator")
+            if (rtt_s is not None and haptic_in) or time.monotonic() > deadline:
+                break
             await asyncio.sleep(0.05)
-        busy = await scrape()
         assert sample(busy, "grasplook_remote_peers", role="operator") == 1.0
-        rtt_s = sample(busy, "grasplook_remote_link_rtt_seconds", peer="1", role="operator")
         assert rtt_s is not None and 0.0 < rtt_s < 0.05, busy                # the link's own figure, in seconds
-        assert sample(busy, "grasplook_remote_peer_haptic_in_total", peer="1", role="operator") > 0
+        assert haptic_in, busy                                               # the peer's counters
         assert op.location.split("/")[-1] not in busy                        # the connection id is not published
     finally:
         await op.close()
