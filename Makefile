@@ -55,9 +55,16 @@ lint: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m mypy
 
+# One process by default. TEST_WORKERS=N runs N pytest-xdist workers, a module at a time each,
+# the browser modules in one lane, the longest first (tests/run_order.py): on a machine with
+# cores to spare. On 2 vCPUs two workers took 505-525 s against 700 s and timed tests failed
+# beside each other (docs/benchmarks.md, "Install and the test suite").
+TEST_WORKERS ?= 0
+PARALLEL := $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)
+
 test: $(STAMP) system-deps lint
 	mkdir -p $(ARTIFACTS)
-	$(PY) -m pytest -q -p no:cacheprovider --junitxml=$(ARTIFACTS)/junit.xml
+	$(PY) -m pytest -q -p no:cacheprovider $(PARALLEL) --junitxml=$(ARTIFACTS)/junit.xml
 
 # The suite under emulated host stalls: the whole test process tree frozen for 100-300 ms at
 # random intervals (scripts/host_stalls.py; STALLS= passes its options, e.g. STALLS="--seed 3").

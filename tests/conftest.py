@@ -21,6 +21,7 @@ import pytest
 from hypothesis import settings
 
 from grasplook.realtime import CHILD_CLASS_ENV
+from tests import run_order
 from tests.leaks import Leaks
 
 os.environ[CHILD_CLASS_ENV] = "normal"
@@ -45,3 +46,17 @@ def pytest_runtest_teardown(item, nextitem):
     if problems:
         pytest.fail("left behind: " + "; ".join(problems), pytrace=False)
     return result
+
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(config, items):
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # `make test TEST_WORKERS=N`: tests/run_order.py
+        items[:] = run_order.run_order(items)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    if config.getoption("dist") == "loadfile":  # `make test`: the browser modules in one lane
+        return run_order.make_scheduler(config, log)
+    return None

@@ -104,7 +104,9 @@ async def test_flooding_client_is_rate_limited():
     server, commands = make_server(command_rate_hz=10)
     await server.start()
     try:
-        async with connect(f"ws://127.0.0.1:{server.port}/twin") as ws:
+        # close_timeout: this client leaves the rate-limit errors unread, and a client whose receive
+        # queue is full reads no more, the close frame included: its close would wait the default 10 s
+        async with connect(f"ws://127.0.0.1:{server.port}/twin", close_timeout=0.5) as ws:
             await ws.recv()
             for i in range(40):
                 await ws.send(json.dumps({"type": "command", "command": "set_scale", "value": 2, "id": i}))
