@@ -63,10 +63,12 @@ def viewer_file(path: str) -> HttpResponse:
     return HttpResponse(HTTPStatus.OK.value, found[0], found[1])
 
 
-def is_loopback(peername: Any) -> bool:
-    """Whether a TCP peer (asyncio's peername) is on this host."""
+def from_this_host(peername: Any, sockname: Any) -> bool:
+    """Whether a TCP peer (asyncio's peername) is on this host: a loopback address, or the
+    address it reached us at (the daemon's relay to a gateway bound to one interface)."""
     try:
-        return ipaddress.ip_address(peername[0]).is_loopback
+        peer = ipaddress.ip_address(peername[0])
+        return peer.is_loopback or peer == ipaddress.ip_address(sockname[0])
     except (TypeError, IndexError, ValueError):
         return False
 
@@ -117,7 +119,7 @@ class Gateway:
     async def _connection(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         request_reader = RequestReader(self.settings.max_offer_bytes)
         response: HttpResponse | None = None
-        local = is_loopback(writer.get_extra_info("peername"))
+        local = from_this_host(writer.get_extra_info("peername"), writer.get_extra_info("sockname"))
         try:
             async with asyncio.timeout(REQUEST_TIMEOUT_S):
                 while response is None:

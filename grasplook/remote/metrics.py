@@ -1,6 +1,6 @@
 """The gateway's Prometheus families: its peers and each peer's link figures (``state.link``).
 
-Served by the gateway at ``GET /metrics`` to loopback clients only (its port faces the
+Served by the gateway at ``GET /metrics`` to clients on its own host only (its port faces the
 operator's network), and folded into the daemon's own ``/metrics`` by the relay on the twin's
 port (grasplook/remote/relay.py), so a lab scrapes one target. Collected at scrape time from
 the peers' own counters and link meters; a scrape never rolls a meter's window early.

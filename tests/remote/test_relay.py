@@ -9,7 +9,7 @@ import time
 import pytest
 
 from grasplook.config import SecuritySettings, TwinSettings
-from grasplook.remote.gateway import Gateway
+from grasplook.remote.gateway import Gateway, from_this_host
 from grasplook.remote.peer import DaemonAddress
 from grasplook.remote.relay import GatewayRelay
 from grasplook.remote.settings import RemoteSettings
@@ -114,3 +114,11 @@ async def test_the_daemon_s_metrics_carry_the_gateway_s_peers_and_their_links(tw
     # the gateway's own port faces the operator's network: its /metrics only for this host
     assert (await gateway.handle(HttpRequest("GET", "/metrics", {}, b""), local=False)).status == 404
     assert (await gateway.handle(HttpRequest("GET", "/metrics", {}, b""), local=True)).status == 200
+
+
+def test_metrics_only_for_this_host():
+    assert from_this_host(("127.0.0.1", 40000), ("127.0.0.1", 8766))
+    assert from_this_host(("::1", 40000, 0, 0), ("::1", 8766, 0, 0))
+    assert from_this_host(("10.77.0.1", 40000), ("10.77.0.1", 8766))       # the relay, to the gateway's interface
+    assert not from_this_host(("10.77.0.2", 40000), ("10.77.0.1", 8766))   # the operator's network
+    assert not from_this_host(None, ("10.77.0.1", 8766))
