@@ -95,6 +95,7 @@ VELOCITY_FILTER_S = 0.004  # the wall damper's velocity: low-passed like the cel
 DEFAULT_BUTTONS = ButtonMap()
 MAX_STEP_S = 0.05          # a longer pause between cycles restarts the velocity estimate
 SENT_TIMES_KEPT = 8192     # packets whose send time is kept for their reply's age (8 s at 1 kHz)
+RELEASE_REPEATS = 3         # release packets sent on stop: one lost on a lossy link must not hold the dead-man
 
 
 class HapticBridge:
@@ -226,8 +227,9 @@ class HapticBridge:
                                 self.passivity.energy_j, self.passivity.damping_n_s_m))
 
     def release(self) -> None:
-        """Zero the force, then send the last position with every button clear: the robot stops
-        following now."""
+        """Zero the force, then send the last position with every button clear (over UDP
+        RELEASE_REPEATS times: a lossy link may take one, and the cell would then stop only at
+        staleness): the robot stops following now."""
         self.applied = (ZERO_FORCE, 0.0)
         self.walls.released()
         self._engaged = False
@@ -237,9 +239,10 @@ class HapticBridge:
             except HapticDeviceError as exc:
                 log.warning("zeroing the force on release: %s", exc)
         if self.last is not None:
-            packet = HapticPacket(self.seq & 0xFFFFFFFF, self.clock(), self.last.position_m, self.last.gripper, 0)
-            self.seq += 1
-            self.sender.send(packet)
+            for _ in range(RELEASE_REPEATS if self.sender.transport == "udp" else 1):  # TCP loses none
+                packet = HapticPacket(self.seq & 0xFFFFFFFF, self.clock(), self.last.position_m, self.last.gripper, 0)
+                self.seq += 1
+                self.sender.send(packet)
 
     def status(self) -> dict:
         """The bridge's `/health`: device, link counters, passivity, local walls."""

@@ -9,7 +9,9 @@ applies to a remote operator unchanged (the daemon's process sees no WebRTC):
 |           |                                   | from this peer's own UDP socket (its own source); each  |
 |           |                                   | GLF1 reply back as one message. Operators only.         |
 | `twin`    | unordered, maxRetransmits 0       | the twin websocket's `state` messages, with `link`      |
-|           |                                   | added (grasplook/remote/link.py); newest wins           |
+|           |                                   | added (grasplook/remote/link.py); newest wins. Opened   |
+|           |                                   | with protocol `grasplook.msgpack`: each state one whole |
+|           |                                   | compact message (rounded, float32, objects inside)      |
 | `command` | reliable, ordered                 | the websocket's JSON both ways, unchanged (hello, ack,  |
 |           |                                   | error, pong, xr_feedback out; commands in)              |
 | `camera`  | unordered, maxRetransmits 0       | the websocket's binary video frames (GLV1 header + JPEG)|
@@ -41,6 +43,8 @@ from grasplook.haptic.packet import MAGIC as HAPTIC_MAGIC
 from grasplook.haptic.packet import PACKET_SIZE
 from grasplook.remote.link import LinkMeter
 from grasplook.remote.whip import Role
+from grasplook.twin import compact
+from grasplook.twin.deltas import whole_state
 
 log = logging.getLogger("grasplook.remote")
 
@@ -258,7 +262,10 @@ class Peer:
             return
         state = json.loads(text)
         state["link"] = self.link()
-        self._send(TWIN, json.dumps(state, separators=(",", ":")))
+        if channel.protocol == compact.SUBPROTOCOL:  # no deltas: a lost message takes nothing with it
+            self._send(TWIN, compact.encode(whole_state(state)))
+        else:
+            self._send(TWIN, json.dumps(state, separators=(",", ":")))
         self.counters.states_out += 1
 
     def _reply(self, text: str) -> None:

@@ -59,6 +59,16 @@ def round_fields(part: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def whole_state(state: dict[str, Any]) -> dict[str, Any]:
+    """A state as one self-contained compact message: every field rounded, objects inside, ``full``
+    set. For transports that lose messages (the WebRTC `twin` channel), where a delta's base may
+    never have arrived; a :class:`DeltaDecoder` or any compact decoder reads it alone."""
+    objects = [round_fields(record) for record in state.get("objects") or []]
+    body = round_fields({k: v for k, v in state.items() if k not in ("type", "seq", "t", "objects")})
+    return {"type": "state", "seq": state.get("seq", 0), "t": float(state.get("t") or 0.0), "full": True,
+            **body, "objects": objects}
+
+
 def _diff(new: dict[str, Any], old: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in new.items():
@@ -173,7 +183,10 @@ class DeltaDecoder:
             return None
         if kind != "state":
             return None
-        delta = {k: v for k, v in message.items() if k != "full"}
+        if "objects" in message:  # a whole state (whole_state): its own objects, the table replaced
+            t = float(message.get("t", 0.0))
+            self._objects = {record.get("id"): (record, t) for record in message.get("objects") or []}
+        delta = {k: v for k, v in message.items() if k not in ("full", "objects")}
         if message.get("full") or self.state is None:
             self.state = delta
         else:

@@ -138,8 +138,9 @@ def test_cli_streams_packets_over_udp(fake_dhd, udp_receiver, capsys):
     status = main(["haptic-bridge", "--udp", f"127.0.0.1:{port}", "--count", "8", "--rate", "500",
                    "--trial-button", "1"])
     assert status == 0
-    packets = receive_udp(udp_receiver, 9)  # 8 + the release packet
-    assert [p.seq for p in packets] == list(range(9))
+    packets = receive_udp(udp_receiver, 11)  # 8 + the release, three times over UDP (one may be lost)
+    assert [p.seq for p in packets] == list(range(11))
+    assert all(p.buttons == 0 and p.position_m == packets[7].position_m for p in packets[8:])
     assert packets[2].position_m == pytest.approx((0.002, -0.004, 0.05))
     assert packets[0].gripper == 0.0 and packets[5].gripper == pytest.approx(0.2)
     assert [p.buttons & ~BUTTON_LOCAL_WALLS for p in packets[:8]] == [0, 0, 0, 1, 1, 1 | BUTTON_TRIAL, 1, 1]

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
 from aiortc.rtcconfiguration import RTCIceTransportPolicy
 
+from grasplook.twin import compact
+from grasplook.video.header import decode_frame
 from tests.net import netns
 
 GLH1 = struct.Struct("<4sIdddddI")
@@ -80,6 +82,7 @@ class RemoteOperator:
     replies: list = field(default_factory=list)
     states: list = field(default_factory=list)  # (received_s, state) of every state
     messages: list = field(default_factory=list)  # everything on `command`
+    frames: list = field(default_factory=list)  # (received_s, capture_monotonic_s) of every frame on `camera`
     location: str | None = None
     seq: int = 0
     re_engages: int = 0  # presses again after a disengage on the way (tests/remote/scenario.py)
@@ -91,13 +94,16 @@ class RemoteOperator:
     def state(self) -> dict | None:
         return self.states[-1][1] if self.states else None
 
-    async def connect(self, timeout_s: float = 20.0, labels=("haptic", "twin", "command", "link")) -> None:
+    async def connect(self, timeout_s: float = 20.0, labels=("haptic", "twin", "command", "link"),
+                      twin_protocol: str = "") -> None:
         servers = [RTCIceServer(**s) for s in self.ice_servers]
         policy = RTCIceTransportPolicy.RELAY if self.relay_only else RTCIceTransportPolicy.ALL
         self.pc = RTCPeerConnection(RTCConfiguration(iceServers=servers or None, iceTransportPolicy=policy))
         for label in labels:
             if label == "command":
                 channel = self.pc.createDataChannel("command")
+            elif label == "twin":  # protocol "grasplook.msgpack": each state one whole compact message
+                channel = self.pc.createDataChannel("twin", ordered=False, maxRetransmits=0, protocol=twin_protocol)
             else:
                 channel = self.pc.createDataChannel(label, ordered=False, maxRetransmits=0)
             channel.on("message", getattr(self, f"_on_{label}"))
@@ -140,7 +146,9 @@ class RemoteOperator:
         self.replies.append(Reply(seq, (fx, fy, fz), flags, time.monotonic()))
 
     def _on_twin(self, message) -> None:
-        self.states.append((time.monotonic(), json.loads(message)))
+        received_s = time.monotonic()
+        state = compact.decode(message) if isinstance(message, bytes) else json.loads(message)
+        self.states.append((received_s, state))
 
     def _on_command(self, message) -> None:
         self.messages.append(json.loads(message))
@@ -150,6 +158,7 @@ class RemoteOperator:
 
     def _on_camera(self, message) -> None:
         self.messages.append({"type": "camera_frame", "bytes": len(message)})
+        self.frames.append((time.monotonic(), decode_frame(message).header.capture_monotonic_s))
 
     def send_haptic(self, position_m=(0.0, 0.0, 0.0), buttons: int = ENGAGE, gripper: float = 0.0) -> None:
         self.seq += 1

@@ -1,6 +1,6 @@
 """The twin's rate and age over WebRTC across one of the test network's profiles (root; Linux).
 
-    .venv/bin/python -m tests.remote.measure_twin_age poor [--seconds 8] [--perception]
+    .venv/bin/python -m tests.remote.measure_twin_age poor [--seconds 8] [--perception] [--compact] [--cameras]
 
 `serve --mock` and the gateway in the cell's namespace (tests/remote/cell.py), the independent
 aiortc client (tests/remote/client.py) in the operator's, the profile's router between them.
@@ -8,8 +8,9 @@ The client opens `haptic`, `twin`, `command` and `link`, sends a 200 Hz haptic s
 so nothing moves) and reads the states on `twin` (unordered, no retransmissions: a lost state
 is gone, the next one is not held behind it). Both ends read the same CLOCK_MONOTONIC, so a
 state's age is its arrival minus its `t`. Prints one JSON line: states/s, age p50 / p99 (ms),
-the profile's one-way delay, GLF1 replies per haptic packet sent, and the link figures the
-gateway reported in the last state.
+the profile's one-way delay, the video's fps and frame age (--cameras), the haptic stream
+(packets sent, accepted by the cell, the uplink's measured loss, accepted / (sent × (1 − loss))),
+GLF1 replies per packet, and the link figures the gateway reported in the last state.
 """
 
 from __future__ import annotations
@@ -17,14 +18,19 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import re
+import ssl
 import tempfile
 import time
+import urllib.request
 from pathlib import Path
 
+from grasplook.twin.compact import SUBPROTOCOL
 from tests.net import netns
 from tests.net.impairment import profile
 from tests.remote.cell import Cell
 from tests.remote.client import RemoteOperator
+from tests.remote.measure_gateway import CAMERAS
 from tests.remote.test_remote_wan import in_namespace
 
 
@@ -35,31 +41,64 @@ def _pct_ms(values: list[float], p: float) -> float | None:
     return round(1e3 * values[min(len(values) - 1, int(p / 100 * len(values)))], 1)
 
 
-async def session(cell: Cell, namespace: str, seconds: float) -> dict:
+def accepted(cell: Cell, namespace: str) -> int:
+    """The cell's haptic packets accepted so far (its /metrics, asked from inside its namespace)."""
+    context = ssl.create_default_context(cafile=cell.cafile)
+    context.check_hostname = False
+    url = cell.daemon.endpoints["health_url"].removesuffix("/health") + "/metrics"
+    with netns.inside(namespace):
+        text = urllib.request.urlopen(url, timeout=10, context=context).read().decode()
+    match = re.search(r"^grasplook_haptic_accepted_total (\S+)$", text, re.M)
+    return int(float(match.group(1))) if match else 0
+
+
+async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protocol: str, cameras: bool) -> dict:
+    namespace = net.operator
     op = RemoteOperator(cell.whip_url, cell.token, cell.cafile, namespace=namespace)
-    await op.connect(timeout_s=30.0)
+    labels = ("haptic", "twin", "command", "link") + (("camera",) if cameras else ())
+    await op.connect(timeout_s=30.0, labels=labels, twin_protocol=twin_protocol)
     try:
+        for camera in ("wrist", "isometric") if cameras else ():
+            await op.command({"type": "command", "command": "camera", "camera": camera, "enabled": True}, 10.0)
         await asyncio.sleep(2.0)   # the link's first figures, SCTP's window opened
-        first_state, sent0, replies0 = len(op.states), op.seq, len(op.replies)
+        first_state, first_frame, sent0, replies0 = len(op.states), len(op.frames), op.seq, len(op.replies)
+        accepted0, up0 = await asyncio.to_thread(accepted, cell, net.cell), net.counts()["up"]
         t0 = time.monotonic()
         while time.monotonic() - t0 < seconds:
             op.send_haptic(buttons=0)
             await asyncio.sleep(0.005)
         elapsed_s = time.monotonic() - t0
+        await asyncio.sleep(p_one_way_s(net) * 2)   # the last packets' way across
+        accepted1, up1 = await asyncio.to_thread(accepted, cell, net.cell), net.counts()["up"]
+        sent = op.seq - sent0
+        loss = (up1.dropped - up0.dropped) / max(1, up1.received - up0.received)
         window = op.states[first_state:]
         ages = [received_s - state["t"] for received_s, state in window if "t" in state]
+        frame_ages = [received_s - capture_s for received_s, capture_s in op.frames[first_frame:]]
         return {"states_per_s": round(len(window) / elapsed_s, 1), "age_ms_p50": _pct_ms(ages, 50),
                 "age_ms_p99": _pct_ms(ages, 99), "age_ms_max": _pct_ms(ages, 100),
+                "video_fps": round(len(frame_ages) / elapsed_s, 1), "frame_age_ms_p50": _pct_ms(frame_ages, 50),
+                "frame_age_ms_p99": _pct_ms(frame_ages, 99),
+                "haptic_sent": sent, "haptic_accepted": accepted1 - accepted0, "uplink_loss": round(loss, 4),
+                "accepted_over_sent_minus_loss": round((accepted1 - accepted0) / max(1.0, sent * (1.0 - loss)), 3),
                 "replies_per_packet": round((len(op.replies) - replies0) / max(1, op.seq - sent0), 3),
                 "link": op.state.get("link") if op.state else None}
     finally:
         await op.close()
 
 
+def p_one_way_s(net: netns.TwoPlaces) -> float:
+    return net.upstream.delay_s + 4 * net.upstream.jitter_s
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("profile", help="lan, metro, continental or poor (tests/net/impairment.py)")
     parser.add_argument("--seconds", type=float, default=8.0)
+    parser.add_argument("--compact", action="store_true",
+                        help="open `twin` with protocol grasplook.msgpack (each state one whole compact message)")
+    parser.add_argument("--cameras", action="store_true",
+                        help="the wrist and isometric mock cameras (640x360, 15 fps) opted in to on `camera`")
     parser.add_argument("--perception", action="store_true",
                         help="the mock camera and the detector on (their objects in every state)")
     args = parser.parse_args()
@@ -68,12 +107,16 @@ def main() -> None:
         raise SystemExit(f"measure_twin_age: {problem}")
     p = profile(args.profile)
     extra = {"GRASPLOOK_MOCK__CAMERA": "true"} if args.perception else {}
+    if args.cameras:
+        extra["GRASPLOOK_VIDEO"] = CAMERAS
     with tempfile.TemporaryDirectory(prefix="gl-twin-age-") as scratch, \
             netns.TwoPlaces(p, tag=f"a{args.profile[:3]}", seed=7) as net, \
             Cell(Path(scratch), netns=net.cell, gateway_host=netns.CELL_IP, extra_env=extra) as cell:
-        figures = in_namespace(net.operator, lambda: session(cell, net.operator, args.seconds))
+        figures = in_namespace(net.operator, lambda: session(cell, net, args.seconds,
+                                                                   SUBPROTOCOL if args.compact else "", args.cameras))
     print(json.dumps({"profile": args.profile, "one_way_ms": round(p.delay_s * 1e3, 1),
-                      "perception": args.perception, **figures}))
+                      "perception": args.perception, "compact": args.compact, "cameras": args.cameras,
+                      **figures}))
 
 
 if __name__ == "__main__":

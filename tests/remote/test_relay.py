@@ -66,6 +66,22 @@ async def test_an_offer_on_the_twin_port_reaches_the_gateway(twin_and_gateway):
     assert not gateway.peers
 
 
+async def test_a_twin_channel_opened_as_grasplook_msgpack_gets_whole_compact_states(twin_and_gateway):
+    twin, gateway, cafile = twin_and_gateway
+    op = RemoteOperator(f"https://127.0.0.1:{twin.port}/webrtc", TOKEN, cafile, ice_servers=[])
+    await op.connect(labels=("twin", "command", "link"), twin_protocol="grasplook.msgpack")
+    try:
+        deadline = time.monotonic() + 5
+        while len(op.states) < 5 and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        assert len(op.states) >= 5
+        state = op.state                    # decoded from one binary message, alone
+        assert state["type"] == "state" and state["full"] is True and "link" in state and "objects" in state
+        assert [s["seq"] for _, s in op.states] == sorted(s["seq"] for _, s in op.states)
+    finally:
+        await op.close()
+
+
 async def test_the_relay_says_when_no_gateway_answers():
     relay = GatewayRelay("127.0.0.1", 9, None)  # discard port: nothing listens
     answer = await relay(HttpRequest("POST", "/webrtc", {}, b"v=0"))
