@@ -59,6 +59,9 @@ PENDING_COMMAND_MESSAGES = 64  # replies waiting for the command channel to open
 # window: a state waits behind at most this much queued data of any channel, else it is skipped
 # (newest wins), so states never pile up in front of haptic replies when the window shrinks.
 TWIN_MAX_BUFFERED_BYTES = 4096
+# On a degraded link (state.link.degraded: [remote] degraded_rtt_ms / degraded_loss) video stops,
+# the twin and the haptic replies first, and resumes once the link has been well this long.
+VIDEO_RESUME_S = 2.0
 # A force reply that waits is a stale force: beyond this much queued on `haptic`, replies are dropped.
 HAPTIC_MAX_BUFFERED_BYTES = 1024
 _SEQ = struct.Struct("<I")
@@ -123,6 +126,7 @@ class Peer:
         self._task: asyncio.Task | None = None
         self._pinger: asyncio.Task | None = None
         self._ping_seq = 0
+        self._video_held_until_s = 0.0  # monotonic: no camera frames before (a degraded link)
         self.closed = asyncio.Event()
 
     # --- start and stop ----------------------------------------------------------------
@@ -281,11 +285,17 @@ class Peer:
     def _camera_frame(self, frame: bytes) -> None:
         """A frame goes only onto an idle association (nothing queued on any channel, nothing held
         back by the congestion window), so at most one frame is ever ahead of a haptic reply: a
-        reply waits at most one frame's time on the wire (40 kB: 16 ms at 20 Mbit/s)."""
+        reply waits at most one frame's time on the wire (40 kB: 16 ms at 20 Mbit/s). None goes
+        while the link is degraded, nor for VIDEO_RESUME_S after (on a 2 Mbit/s lossy path one
+        frame took SCTP's window from the twin and the replies for hundreds of ms)."""
         channel = self.channels.get(CAMERA)
         if channel is None or channel.readyState != "open":
             return
-        if len(frame) > self.camera_max_frame_bytes or self.backlog_bytes() > 0 or self._sctp_queued() > 0:
+        now_s = time.monotonic()
+        if self.link()["degraded"]:
+            self._video_held_until_s = now_s + VIDEO_RESUME_S
+        if (now_s < self._video_held_until_s or len(frame) > self.camera_max_frame_bytes
+                or self.backlog_bytes() > 0 or self._sctp_queued() > 0):
             self.counters.frames_skipped += 1
             return
         self._send(CAMERA, frame)
