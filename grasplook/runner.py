@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import signal
+import subprocess
 import threading
 from typing import Any, Awaitable, Callable, Coroutine, Mapping
 
@@ -74,3 +75,17 @@ async def listen(starting, setting: str, host: str, port: int | None) -> None:
         where = host if port is None else f"{host}:{port}"
         detail = str(exc) if port is None else (cause.strerror or str(cause))
         raise ListenError(f"cannot listen on {where} (setting {setting}): {detail}") from None
+
+
+def stop_child(process: subprocess.Popen | None, timeout_s: float = 10.0) -> int | None:
+    """SIGTERM a child process that still runs, wait up to *timeout_s*, then SIGKILL it; its exit
+    status (None: there was none to stop)."""
+    if process is None:
+        return None
+    if process.poll() is None:
+        process.terminate()
+        try:
+            return process.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+    return process.wait()

@@ -103,11 +103,7 @@ def add_commands(subparsers) -> None:
 
 
 def _run_haptic(args: argparse.Namespace) -> int:
-    import signal
-    import threading
-
     from grasplook.errors import UsageError
-    from grasplook.integrations.haptic_bridge import ButtonMap, HapticBridge, PacketSender
 
     if args.rate is not None and not 1.0 <= args.rate <= 10000.0:
         raise UsageError("--rate: must be between 1 and 10000 packets per second")
@@ -133,10 +129,23 @@ def _run_haptic(args: argparse.Namespace) -> int:
         raise UsageError("--seconds: must be more than 0 and at most 3600")
     passivity = args.passivity or _configured_passivity(args.config)
     connector = _webrtc_connector(args)
-    if connector is not None:   # a local UDP port that the link carries to the cell
-        transport, (host, port) = "udp", connector.start()
-    else:
+    if connector is None:
         transport, (host, port) = ("tcp", args.tcp) if args.tcp else ("udp", args.udp or ("127.0.0.1", 5005))
+        return _stream(args, passivity, transport, host, port)
+    try:  # a local UDP port that the link carries to the cell; whatever ends the stream stops it
+        return _stream(args, passivity, "udp", *connector.start())
+    finally:
+        connector.stop()
+
+
+def _stream(args: argparse.Namespace, passivity: str, transport: str, host: str, port: int) -> int:
+    """The bridge from the device to HOST:PORT until --count, --seconds or SIGTERM."""
+    import signal
+    import threading
+
+    from grasplook.errors import UsageError
+    from grasplook.integrations.haptic_bridge import ButtonMap, HapticBridge, PacketSender
+
     device = _simulated_device(args) if args.simulate else _omega7(args)
     recorder = stream = health = None
     if args.csv:
@@ -178,8 +187,6 @@ def _run_haptic(args: argparse.Namespace) -> int:
             health.close()
         if stream is not None:
             stream.close()
-        if connector is not None:
-            connector.stop()
     energy = bridge.passivity.status()
     print(f"sent {sent} haptic packets from {bridge.device.name} to {host}:{port} over {transport} at "
           f"{bridge.rate_hz:.0f} Hz; {bridge.sender.received} force replies received, {bridge.sender.rejected} "
@@ -191,26 +198,16 @@ def _run_haptic(args: argparse.Namespace) -> int:
 
 
 def _webrtc_connector(args: argparse.Namespace):
-    """`grasplook remote connect` as a child, for --webrtc (None without it)."""
+    """`grasplook remote connect` as a child, for --webrtc (None without it); not started yet."""
     from grasplook.errors import UsageError
 
     if args.webrtc is None:
         if args.token or args.token_file:
             raise UsageError("--token: only with --webrtc")
         return None
-    token = args.token
-    if args.token_file:
-        try:
-            token = open(args.token_file).read().strip()
-        except OSError as exc:
-            raise UsageError(f"--token-file: {exc.strerror}: {args.token_file}") from None
-    if not token:
-        raise UsageError("--webrtc: needs --token or --token-file (the cell's control token)")
-    if not args.webrtc.startswith("https://"):
-        raise UsageError(f"--webrtc: {args.webrtc} is not https:// (the token travels with the offer)")
-    from grasplook.remote.connect import ConnectorProcess
+    from grasplook.remote.connect import ConnectorProcess, checked_link
 
-    return ConnectorProcess(args.webrtc, token, args.cafile)
+    return ConnectorProcess(*checked_link(args.webrtc, args.token, args.token_file), args.cafile)
 
 
 def _configured_passivity(path: str | None) -> str:

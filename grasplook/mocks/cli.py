@@ -216,12 +216,11 @@ def _run_haptic(args: argparse.Namespace) -> int:
     port = args.port if args.port is not None else (defaults.tcp_port if args.tcp else defaults.udp_port)
     host, connector = args.host, None
     if args.webrtc is not None:
-        if args.tcp or not args.token or not args.webrtc.startswith("https://"):
-            raise UsageError("--webrtc: needs an https:// URL and --token, and no --tcp")
-        from grasplook.remote.connect import ConnectorProcess
+        from grasplook.remote.connect import ConnectorProcess, checked_link
 
-        connector = ConnectorProcess(args.webrtc, args.token, args.cafile)
-        host, port = connector.start()
+        if args.tcp:
+            raise UsageError("--webrtc: the link carries UDP datagrams, not --tcp")
+        connector = ConnectorProcess(*checked_link(args.webrtc, args.token, None), args.cafile)
 
     force_log = None
     if args.forces_csv is not None:
@@ -250,6 +249,8 @@ def _run_haptic(args: argparse.Namespace) -> int:
         return 0
 
     try:
+        if connector is not None:  # started last: whatever stops us from here on stops it too
+            host, port = connector.start()
         return run_service(main)
     finally:
         if force_log is not None:

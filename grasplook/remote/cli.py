@@ -44,16 +44,9 @@ def add_commands(subparsers) -> None:
 
 def _connect(args: argparse.Namespace) -> int:
     from grasplook.errors import UsageError
-    from grasplook.remote.connect import Endpoint, run_connect
+    from grasplook.remote.connect import Endpoint, checked_link, run_connect
 
-    try:
-        token = args.token if args.token is not None else args.token_file.read_text().strip()
-    except OSError as exc:
-        raise UsageError(f"--token-file: {exc.strerror}: {args.token_file}") from None
-    if not token:
-        raise UsageError("--token: the control token is empty")
-    if not args.whip_url.startswith("https://"):
-        raise UsageError(f"WHIP_URL: {args.whip_url} is not https:// (the token travels with the offer)")
+    whip_url, token = checked_link(args.whip_url, args.token, args.token_file)
     host, _, port = args.listen.rpartition(":")
     if not host or not port.isdigit() or int(port) > 65535:
         raise UsageError(f"--listen: expected HOST:PORT, got {args.listen!r}")
@@ -63,7 +56,7 @@ def _connect(args: argparse.Namespace) -> int:
         raise UsageError(f"--ice-servers: not JSON: {exc}") from None
     if args.relay_only and not ice:
         raise UsageError("--relay-only: needs --ice-servers with a TURN server")
-    endpoint = Endpoint(args.whip_url, token, args.cafile, ice, args.relay_only)
+    endpoint = Endpoint(whip_url, token, args.cafile, ice, args.relay_only)
     return run_connect(endpoint, host=host, port=int(port), ready_file=args.ready_file)
 
 

@@ -31,13 +31,29 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from grasplook.errors import GraspLookError
+from grasplook.errors import GraspLookError, UsageError
 
 log = logging.getLogger("grasplook.remote")
 
 
 class LinkError(GraspLookError):
     """The WebRTC link to the cell could not be made (refused, or ICE never connected)."""
+
+
+def checked_link(whip_url: str, token: str | None, token_file: str | Path | None) -> tuple[str, str]:
+    """(WHIP URL, control token) from the command line, or a UsageError saying what is wrong:
+    the URL must be https:// (the token travels with the offer), the token given or read from
+    *token_file*, and not empty."""
+    if token_file is not None:
+        try:
+            token = Path(token_file).read_text().strip()
+        except OSError as exc:
+            raise UsageError(f"--token-file: {exc.strerror}: {token_file}") from None
+    if not token:
+        raise UsageError("--webrtc: needs --token or --token-file (the cell's control token), not empty")
+    if not whip_url.startswith("https://"):
+        raise UsageError(f"{whip_url} is not https:// (the token travels with the offer)")
+    return whip_url, token
 
 OPEN_TIMEOUT_S = 30.0     # ICE (through TURN: seconds) and the channels opening
 MAX_DATAGRAM = 1024       # a haptic packet is 52 bytes: anything far larger is not one
@@ -232,13 +248,9 @@ class ConnectorProcess:
         return host, int(port)
 
     def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        from grasplook.runner import stop_child
+
+        stop_child(self.process)
         if self._scratch is not None:
             self._scratch.cleanup()
             self._scratch = None

@@ -17,6 +17,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+from grasplook.runner import stop_child
 from grasplook.twin.tls import make_cert
 from tests.e2e.daemon import EPHEMERAL, Daemon
 
@@ -81,13 +82,7 @@ class Cell:
 
     def stop(self) -> None:
         for process in (self.gateway, self.daemon.process if self.daemon else None):
-            if process is not None and process.poll() is None:
-                process.terminate()
-                try:
-                    process.wait(10)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
+            stop_child(process)
 
     def __enter__(self) -> Cell:
         try:

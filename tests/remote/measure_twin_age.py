@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import re
 import ssl
 import tempfile
 import time
@@ -32,13 +31,8 @@ from tests.remote.cell import Cell
 from tests.remote.client import RemoteOperator
 from tests.remote.measure_gateway import CAMERAS
 from tests.remote.test_remote_wan import in_namespace
-
-
-def _pct_ms(values: list[float], p: float) -> float | None:
-    if not values:
-        return None
-    values = sorted(values)
-    return round(1e3 * values[min(len(values) - 1, int(p / 100 * len(values)))], 1)
+from tests.twin.measure_link import pct_ms
+from tests.twin.measure_profile import haptic_accepted
 
 
 def accepted(cell: Cell, namespace: str) -> int:
@@ -48,8 +42,7 @@ def accepted(cell: Cell, namespace: str) -> int:
     url = cell.daemon.endpoints["health_url"].removesuffix("/health") + "/metrics"
     with netns.inside(namespace):
         text = urllib.request.urlopen(url, timeout=10, context=context).read().decode()
-    match = re.search(r"^grasplook_haptic_accepted_total (\S+)$", text, re.M)
-    return int(float(match.group(1))) if match else 0
+    return haptic_accepted(text)
 
 
 async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protocol: str, cameras: bool) -> dict:
@@ -75,10 +68,10 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
         window = op.states[first_state:]
         ages = [received_s - state["t"] for received_s, state in window if "t" in state]
         frame_ages = [received_s - capture_s for received_s, capture_s in op.frames[first_frame:]]
-        return {"states_per_s": round(len(window) / elapsed_s, 1), "age_ms_p50": _pct_ms(ages, 50),
-                "age_ms_p99": _pct_ms(ages, 99), "age_ms_max": _pct_ms(ages, 100),
-                "video_fps": round(len(frame_ages) / elapsed_s, 1), "frame_age_ms_p50": _pct_ms(frame_ages, 50),
-                "frame_age_ms_p99": _pct_ms(frame_ages, 99),
+        return {"states_per_s": round(len(window) / elapsed_s, 1), "age_ms_p50": pct_ms(ages, 50),
+                "age_ms_p99": pct_ms(ages, 99), "age_ms_max": pct_ms(ages, 100),
+                "video_fps": round(len(frame_ages) / elapsed_s, 1), "frame_age_ms_p50": pct_ms(frame_ages, 50),
+                "frame_age_ms_p99": pct_ms(frame_ages, 99),
                 "haptic_sent": sent, "haptic_accepted": accepted1 - accepted0, "uplink_loss": round(loss, 4),
                 "accepted_over_sent_minus_loss": round((accepted1 - accepted0) / max(1.0, sent * (1.0 - loss)), 3),
                 "replies_per_packet": round((len(op.replies) - replies0) / max(1, op.seq - sent0), 3),

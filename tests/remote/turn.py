@@ -10,6 +10,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from grasplook.runner import stop_child
+
 USER, PASSWORD, REALM = "operator", "turn-test-secret", "grasplook.test"
 
 
@@ -69,13 +71,7 @@ class Coturn:
         return self.log.read_text(errors="replace")
 
     def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        stop_child(self.process, 5.0)
 
     def __enter__(self) -> Coturn:
         try:

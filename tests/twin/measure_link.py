@@ -61,7 +61,8 @@ def teardown() -> None:
         subprocess.run(["ip", "netns", "del", ns], capture_output=True, check=False)
 
 
-def _pct(values: list[float], p: float) -> float | None:
+def pct_ms(values: list[float], p: float) -> float | None:
+    """The *p*th percentile of *values* (s), in ms to 0.1; None when there are none."""
     if not values:
         return None
     values = sorted(values)
@@ -97,11 +98,11 @@ async def client(url: str, encoding: str, cameras: list[str], seconds: float, tr
             with open(trace, "w") as out:
                 json.dump(samples, out)
         return {"encoding": twin.encoding_used, "cameras": cameras, "states_per_s": round(len(ages) / elapsed, 1),
-                "age_ms_p50": _pct(ages, 50), "age_ms_p99": _pct(ages, 99),
+                "age_ms_p50": pct_ms(ages, 50), "age_ms_p99": pct_ms(ages, 99),
                 "twin_bytes_per_s": round((twin.twin_bytes - start_bytes) / elapsed),
                 "dropped_states": twin.dropped_states - dropped,
                 "video_fps": round(frames / elapsed, 1),
-                "frame_age_ms_p50": _pct(frame_ages, 50), "frame_age_ms_p99": _pct(frame_ages, 99)}
+                "frame_age_ms_p50": pct_ms(frame_ages, 50), "frame_age_ms_p99": pct_ms(frame_ages, 99)}
 
 
 def figure(out: str, traces: list[list[str]]) -> None:

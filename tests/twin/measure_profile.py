@@ -25,6 +25,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+from grasplook.runner import stop_child
 from tests.net import netns
 from tests.net.impairment import profile
 
@@ -43,8 +44,13 @@ def _accepted(namespace: str) -> tuple[float, int]:
     sent_s = time.monotonic()
     with netns.inside(namespace):
         text = urllib.request.urlopen(f"http://{netns.CELL_IP}:{TWIN_PORT}/metrics", timeout=5).read().decode()
-    match = re.search(r"^grasplook_haptic_accepted_total (\S+)$", text, re.M)
-    return (sent_s + time.monotonic()) / 2.0, int(float(match.group(1))) if match else 0
+    return (sent_s + time.monotonic()) / 2.0, haptic_accepted(text)
+
+
+def haptic_accepted(metrics_text: str) -> int:
+    """grasplook_haptic_accepted_total from the daemon's /metrics text (0 before any)."""
+    match = re.search(r"^grasplook_haptic_accepted_total (\S+)$", metrics_text, re.M)
+    return int(float(match.group(1))) if match else 0
 
 
 def measure(name: str, seconds: float, encoding: str) -> dict:
@@ -87,14 +93,8 @@ def measure(name: str, seconds: float, encoding: str) -> dict:
             t1_s, accepted1 = _accepted(net.operator)
             after_up = net.counts()["up"]
         finally:
-            if operator is not None:
-                operator.terminate()
-                operator.wait(10)
-            daemon.terminate()
-            try:
-                daemon.wait(20)
-            except subprocess.TimeoutExpired:
-                daemon.kill()
+            stop_child(operator)
+            stop_child(daemon, 20.0)
     figures = json.loads(client.stdout.strip().splitlines()[-1])
     packets_up = after_up.received - before_up.received
     lost_up = after_up.dropped - before_up.dropped
