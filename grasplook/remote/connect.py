@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from grasplook.errors import GraspLookError, UsageError
+from grasplook.remote.sctp_sender import EssentialRate, floor_bytes, tune
 
 log = logging.getLogger("grasplook.remote")
 
@@ -117,6 +118,7 @@ class Connector:
         self._pc: Any = None        # aiortc's RTCPeerConnection, imported only when connecting
         self._haptic: Any = None    # its `haptic` RTCDataChannel
         self._local: _LocalPort | None = None
+        self._rate = EssentialRate()  # what goes to the cell (haptic, echoes): SCTP's window floor
 
     async def start(self, host: str = "127.0.0.1", port: int = 0) -> int:
         """Connect, open the channels and the local port; return the port."""
@@ -132,7 +134,7 @@ class Connector:
         link = pc.createDataChannel("link", ordered=False, maxRetransmits=0)
         self._haptic = haptic
         haptic.on("message", self._from_cell)
-        link.on("message", lambda message: link.send(message))   # the gateway's ping, echoed
+        link.on("message", lambda message: self._echo(link, message))   # the gateway's ping, echoed
         pc.on("connectionstatechange", self._state_changed)
         await pc.setLocalDescription(await pc.createOffer())
         try:
@@ -146,6 +148,8 @@ class Connector:
             raise LinkError(f"{e.whip_url}: offer refused: {status} {body.decode(errors='replace').strip()}")
         self.location = urllib.parse.urljoin(e.whip_url, headers.get("location", ""))
         await pc.setRemoteDescription(RTCSessionDescription(body.decode(), "answer"))
+        if pc.sctp is not None:  # as the gateway's: the window floor, FORWARD TSNs paced
+            tune(pc.sctp, lambda srtt_s: floor_bytes(self._rate.bytes_per_s(time.monotonic()), srtt_s))
         loop = asyncio.get_running_loop()
         deadline = loop.time() + OPEN_TIMEOUT_S
         while haptic.readyState != "open" or link.readyState != "open":
@@ -158,9 +162,14 @@ class Connector:
         self._local = protocol
         return transport.get_extra_info("sockname")[1]
 
+    def _echo(self, link: Any, message: bytes | str) -> None:
+        link.send(message)
+        self._rate.add(time.monotonic(), len(message))
+
     def _to_cell(self, data: bytes) -> None:
         if self._haptic is not None and self._haptic.readyState == "open":
             self._haptic.send(data)
+            self._rate.add(time.monotonic(), len(data))
             self.sent += 1
         else:
             self.dropped += 1

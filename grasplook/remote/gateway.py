@@ -30,6 +30,7 @@ from websockets.exceptions import InvalidHandshake
 from grasplook.remote import metrics
 from grasplook.remote.link import LinkMeter
 from grasplook.remote.peer import DaemonAddress, Peer
+from grasplook.remote.sctp_sender import tune
 from grasplook.remote.settings import RemoteSettings
 from grasplook.remote.whip import Delete, Offer, answer, route
 from grasplook.twin.http_front import REQUEST_TIMEOUT_S, HttpRequest, HttpResponse, RequestReader
@@ -73,9 +74,11 @@ def from_this_host(peername: Any, sockname: Any) -> bool:
         return False
 
 
-def sctp_queued(pc: RTCPeerConnection) -> int:
-    """Chunks the association holds back for its congestion window (aiortc's _outbound_queue)."""
-    return len(getattr(pc.sctp, "_outbound_queue", ()))
+def sctp_backlog(pc: RTCPeerConnection) -> tuple[int, int]:
+    """User-data bytes the association holds back for its congestion window, and those in flight
+    (aiortc's _outbound_queue and _flight_size)."""
+    queued = sum(len(chunk.user_data) for chunk in getattr(pc.sctp, "_outbound_queue", ()))
+    return queued, getattr(pc.sctp, "_flight_size", 0)
 
 
 class Gateway:
@@ -174,12 +177,14 @@ class Gateway:
         meter = LinkMeter(self.settings.degraded_rtt_ms, self.settings.degraded_loss, self.settings.report_interval_s)
         peer = Peer(peer_id, offer.role, self.daemon, meter,
                     camera_max_frame_bytes=self.settings.camera_max_frame_bytes, rtt_s=lambda: sctp_rtt_s(pc),
-                    sctp_queued=lambda: sctp_queued(pc))
+                    sctp_backlog=lambda: sctp_backlog(pc))
         try:
             await pc.setRemoteDescription(RTCSessionDescription(offer.sdp, "offer"))
         except (ValueError, KeyError, IndexError) as exc:  # aiortc's parser on an SDP our checks let by
             await pc.close()
             return HttpResponse.text(HTTPStatus.BAD_REQUEST.value, f"the offer cannot be used: {exc}")
+        if pc.sctp is not None:
+            tune(pc.sctp, peer.window_floor)
         try:
             await peer.start()
         except (OSError, TimeoutError, InvalidHandshake) as exc:

@@ -26,7 +26,7 @@ LINK_FIGURES = (  # state.link key, family, help, scale to the family's unit
     ("out_kbit_s", "grasplook_remote_link_out_bits_per_second", "Data-channel payload sent to the peer", 1e3),
 )
 PEER_COUNTERS = ("haptic_in", "haptic_dropped", "replies_out", "replies_dropped", "states_out", "states_skipped",
-                 "frames_out", "frames_skipped", "commands_in")
+                 "commands_in", "frames_out", "frames_skipped", "frames_refused", "parts_out")
 
 
 class GatewayCollector:
@@ -62,7 +62,7 @@ class GatewayCollector:
             counts = CounterMetricFamily(f"grasplook_remote_peer_{counter}", f"The peer's {counter.replace('_', ' ')}",
                                          labels=labels)
             for peer_label, peer in rows:
-                counts.add_metric([peer_label, peer.role], getattr(peer.counters, counter))
+                counts.add_metric([peer_label, peer.role], peer.counter_values()[counter])
             yield counts
 
 

@@ -15,8 +15,9 @@ applies to a remote operator unchanged (the daemon's process sees no WebRTC):
 | `command` | reliable, ordered                 | the websocket's JSON both ways, unchanged (hello, ack,  |
 |           |                                   | error, pong, xr_feedback out; commands in)              |
 | `camera`  | unordered, maxRetransmits 0       | the websocket's binary video frames (GLV1 header + JPEG)|
-|           |                                   | of the cameras opted in to with the `camera` command;   |
-|           |                                   | skipped while the channel is backed up                   |
+|           |                                   | of the cameras opted in to with the `camera` command,   |
+|           |                                   | as GLVP parts, each only when the association has room  |
+|           |                                   | (grasplook/remote/video.py)                             |
 | `link`    | unordered, maxRetransmits 0       | none: the gateway's pings (GLP1, 16 bytes), which the   |
 |           |                                   | client echoes unchanged: the link's round trip          |
 
@@ -42,6 +43,8 @@ from websockets.exceptions import ConnectionClosed
 from grasplook.haptic.packet import MAGIC as HAPTIC_MAGIC
 from grasplook.haptic.packet import PACKET_SIZE
 from grasplook.remote.link import LinkMeter
+from grasplook.remote.sctp_sender import EssentialRate, floor_bytes
+from grasplook.remote.video import PeerVideo
 from grasplook.remote.whip import Role
 from grasplook.twin import compact
 from grasplook.twin.deltas import whole_state
@@ -59,9 +62,7 @@ PENDING_COMMAND_MESSAGES = 64  # replies waiting for the command channel to open
 # window: a state waits behind at most this much queued data of any channel, else it is skipped
 # (newest wins), so states never pile up in front of haptic replies when the window shrinks.
 TWIN_MAX_BUFFERED_BYTES = 4096
-# On a degraded link (state.link.degraded: [remote] degraded_rtt_ms / degraded_loss) video stops,
-# the twin and the haptic replies first, and resumes once the link has been well this long.
-VIDEO_RESUME_S = 2.0
+VIDEO_POLL_S = 0.005  # a video part waiting for room: look again this soon
 # A force reply that waits is a stale force: beyond this much queued on `haptic`, replies are dropped.
 HAPTIC_MAX_BUFFERED_BYTES = 1024
 _SEQ = struct.Struct("<I")
@@ -85,8 +86,6 @@ class PeerCounters:
     replies_dropped: int = 0  # queued too long on `haptic` (a stale force is worse than none)
     states_out: int = 0
     states_skipped: int = 0
-    frames_out: int = 0
-    frames_skipped: int = 0
     commands_in: int = 0
 
 
@@ -110,15 +109,17 @@ class Peer:
 
     def __init__(self, peer_id: str, role: Role, daemon: DaemonAddress, meter: LinkMeter, *,
                  camera_max_frame_bytes: int, rtt_s: Callable[[], float | None],
-                 sctp_queued: Callable[[], int] = lambda: 0) -> None:
+                 sctp_backlog: Callable[[], tuple[int, int]] = lambda: (0, 0)) -> None:
         self.peer_id = peer_id
         self.role = role
         self.daemon = daemon
         self.meter = meter
         self.counters = PeerCounters()
-        self.camera_max_frame_bytes = camera_max_frame_bytes
+        self.video = PeerVideo(camera_max_frame_bytes)
+        self._essential = EssentialRate()  # what goes on every channel but `camera`
         self._rtt_s = rtt_s
-        self._sctp_queued = sctp_queued  # chunks the association holds back (its window is full)
+        self._sctp_backlog = sctp_backlog  # bytes the association holds back (its window is full), in flight
+        self._video_poll: asyncio.TimerHandle | None = None
         self.channels: dict[str, Any] = {}
         self._pending_command: deque[str] = deque(maxlen=PENDING_COMMAND_MESSAGES)
         self._haptic: _HapticSocket | None = None
@@ -126,7 +127,6 @@ class Peer:
         self._task: asyncio.Task | None = None
         self._pinger: asyncio.Task | None = None
         self._ping_seq = 0
-        self._video_held_until_s = 0.0  # monotonic: no camera frames before (a degraded link)
         self.closed = asyncio.Event()
 
     # --- start and stop ----------------------------------------------------------------
@@ -143,6 +143,8 @@ class Peer:
         self._task = asyncio.create_task(self._from_twin(), name=f"remote-twin-{self.peer_id[:8]}")
 
     async def close(self) -> None:
+        if self._video_poll is not None:
+            self._video_poll.cancel()
         if self._haptic is not None and self._haptic.transport is not None:
             self._haptic.transport.close()
         for task in (self._task, self._pinger):
@@ -185,6 +187,7 @@ class Peer:
             rtt_s = time.monotonic() - sent_s
             if 0 <= rtt_s < 60:
                 self.meter.rtt_sample(rtt_s)
+                self.video.budget.rtt_sample(time.monotonic(), rtt_s)
 
     def _haptic_message(self, message: bytes | str) -> None:
         self.meter.received(len(message))
@@ -225,7 +228,23 @@ class Peer:
             return False
         channel.send(message)
         self.meter.sent(len(message))
+        if label != CAMERA:
+            self._essential.add(time.monotonic(), len(message))
         return True
+
+    def counter_values(self) -> dict[str, int]:
+        return {**vars(self.counters), **vars(self.video.counters)}
+
+    def window_floor(self, srtt_s: float | None) -> int:
+        """SCTP's window (grasplook/remote/sctp_sender.py): room for what this peer sends besides
+        video, twice over, and for the video's own budget while a camera is on."""
+        video = int(self.video.budget.budget_bytes) if CAMERA in self.channels else 0
+        return self._essential_window(srtt_s) + video
+
+    def _essential_window(self, srtt_s: float | None = None) -> int:
+        """From the pings' round trip (SCTP's own estimate runs seconds high once chunks are abandoned)."""
+        rtt_s = self.meter.rtt_s if self.meter.rtt_s is not None else srtt_s
+        return floor_bytes(self._essential.bytes_per_s(time.monotonic()), rtt_s)
 
     async def _from_twin(self) -> None:
         assert self._ws is not None
@@ -283,20 +302,26 @@ class Peer:
             self._pending_command.append(text)
 
     def _camera_frame(self, frame: bytes) -> None:
-        """A frame goes only onto an idle association (nothing queued on any channel, nothing held
-        back by the congestion window), so at most one frame is ever ahead of a haptic reply: a
-        reply waits at most one frame's time on the wire (40 kB: 16 ms at 20 Mbit/s). None goes
-        while the link is degraded, nor for VIDEO_RESUME_S after (on a 2 Mbit/s lossy path one
-        frame took SCTP's window from the twin and the replies for hundreds of ms)."""
+        self.video.offer(frame)
+        self._pump_video()
+
+    def _pump_video(self) -> None:
+        """Let video parts out while the association has room (grasplook/remote/video.py); while
+        one waits, look again every VIDEO_POLL_S."""
+        if self._video_poll is not None:
+            self._video_poll.cancel()
+            self._video_poll = None
         channel = self.channels.get(CAMERA)
         if channel is None or channel.readyState != "open":
             return
-        now_s = time.monotonic()
-        if self.link()["degraded"]:
-            self._video_held_until_s = now_s + VIDEO_RESUME_S
-        if (now_s < self._video_held_until_s or len(frame) > self.camera_max_frame_bytes
-                or self.backlog_bytes() > 0 or self._sctp_queued() > 0):
-            self.counters.frames_skipped += 1
-            return
-        self._send(CAMERA, frame)
-        self.counters.frames_out += 1
+        while True:
+            queued_bytes, flight_bytes = self._sctp_backlog()
+            buffered = self.backlog_bytes()
+            part = self.video.next_part(idle=buffered == 0 and queued_bytes == 0,
+                                        unsent_bytes=buffered + queued_bytes + flight_bytes,
+                                        allowance_bytes=self._essential_window() // 2)
+            if part is None:
+                break
+            self._send(CAMERA, part)
+        if self.video.pending:
+            self._video_poll = asyncio.get_running_loop().call_later(VIDEO_POLL_S, self._pump_video)

@@ -1,9 +1,11 @@
 // The viewer over WebRTC (`?remote=1`, docs/remote.md): a WebSocket-shaped object over a peer
 // connection, so TwinConnection (connection.js) runs unchanged over it. Signalling is WHIP:
 // POST /webrtc on the page's own origin (the gateway, or the twin's port), the answer back.
-// Channels as docs/remote.md: `twin` and `camera` unordered with no retransmissions, `command`
-// reliable, `link` echoed (the gateway measures the round trip). No `haptic`: the viewer drives
-// nothing by itself. The link's figures (state.link) are shown in a banner of its own.
+// Channels as docs/remote.md: `twin` and `camera` unordered with no retransmissions (`camera`
+// in GLVP parts, put back together here), `command` reliable, `link` echoed (the gateway
+// measures the round trip). No `haptic`: the viewer drives nothing by itself. The link's figures (state.link) are shown in a banner of its own.
+
+import { FrameAssembler, isFramePart } from "./twin_codec.js";
 
 const CONNECTING = 0, OPEN = 1, CLOSED = 3;
 const LOSSY = { ordered: false, maxRetransmits: 0 };
@@ -63,7 +65,8 @@ export class WebRtcSocket {
     for (const channel of [this._twin, this._command, this._camera, this._link]) channel.binaryType = "arraybuffer";
     this._twin.onmessage = (event) => this._state(event.data);
     this._command.onmessage = (event) => this._deliver(event.data);
-    this._camera.onmessage = (event) => this._deliver(event.data);
+    this._frames = new FrameAssembler();  // `camera` brings each frame as GLVP parts
+    this._camera.onmessage = (event) => this._frame(event.data);
     this._link.onmessage = (event) => { if (this._link.readyState === "open") this._link.send(event.data); };
     this._command.onopen = () => {
       this.readyState = OPEN;
@@ -100,6 +103,12 @@ export class WebRtcSocket {
       if (link) { this.link = link; showLink(link); }
     } catch (err) { /* passed on as it came: the connection reports it */ }
     this._deliver(text);
+  }
+
+  _frame(data) {
+    if (!isFramePart(data)) return;
+    const frame = this._frames.add(data);
+    if (frame) this._deliver(frame);
   }
 
   _deliver(data) {

@@ -12,6 +12,7 @@ line, each answered with one JSON line: `cut 1` / `cut 0` (drop everything / car
 
 from __future__ import annotations
 
+import collections
 import fcntl
 import heapq
 import json
@@ -28,6 +29,7 @@ from tests.net.impairment import Impairment, Profile
 TUNSETIFF = 0x400454CA
 IFF_TUN, IFF_NO_PI = 0x0001, 0x1000
 MAX_PENDING = 50_000
+HELD_SAMPLES = 20_000
 DEVICES = {"up": "tup", "down": "tdown"}
 
 
@@ -38,6 +40,8 @@ class StageCounts:
     cut: int = 0        # while the link was cut
     delivered: int = 0
     late_max_s: float = 0.0  # the most a packet left after its time
+    held_ms_p50: float | None = None  # the path's own one-way delay (queue, delay, jitter) over the
+    held_ms_p99: float | None = None  # last HELD_SAMPLES packets it carried: what a sender with no queue would see
 
 
 def open_tun(name: str) -> int:
@@ -51,6 +55,7 @@ class ImpairmentStage:
     def __init__(self, impairments: dict[str, Impairment]) -> None:
         self.devices = {direction: (open_tun(DEVICES[direction]), imp) for direction, imp in impairments.items()}
         self.counts = {direction: StageCounts() for direction in impairments}
+        self.held_s = {direction: collections.deque(maxlen=HELD_SAMPLES) for direction in impairments}
         self.cut = False
         self.pending: list[tuple[float, int, int, bytes, str]] = []
         self.sequence = 0
@@ -106,6 +111,7 @@ class ImpairmentStage:
                 counts.dropped += 1
                 continue
             self.sequence += 1
+            self.held_s[direction].append(departure_s - time.monotonic())
             heapq.heappush(self.pending, (departure_s, self.sequence, fd, packet, direction))
 
     def _command(self) -> None:
@@ -121,6 +127,12 @@ class ImpairmentStage:
                 self.cut = args == ["1"]
             elif word == "stop":
                 self.stopping = True
+            for direction, held_s in self.held_s.items():
+                if held_s:
+                    ordered = sorted(held_s)
+                    counts = self.counts[direction]
+                    counts.held_ms_p50 = round(ordered[len(ordered) // 2] * 1e3, 1)
+                    counts.held_ms_p99 = round(ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))] * 1e3, 1)
             answer = {direction: asdict(c) for direction, c in self.counts.items()}
             sys.stdout.write(json.dumps(answer) + "\n")
             sys.stdout.flush()

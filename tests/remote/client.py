@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
 from aiortc.rtcconfiguration import RTCIceTransportPolicy
 
+from grasplook.remote.peer import PING
 from grasplook.twin import compact
-from grasplook.video.header import decode_frame
+from grasplook.video.header import FrameAssembler
 from tests.net import netns
 
 GLH1 = struct.Struct("<4sIdddddI")
@@ -83,6 +84,8 @@ class RemoteOperator:
     states: list = field(default_factory=list)  # (received_s, state) of every state
     messages: list = field(default_factory=list)  # everything on `command`
     frames: list = field(default_factory=list)  # (received_s, capture_monotonic_s) of every frame on `camera`
+    pings: list = field(default_factory=list)  # (received_s, one-way s) of the gateway's pings on `link`
+    _assembler: FrameAssembler = field(default_factory=FrameAssembler)
     location: str | None = None
     seq: int = 0
     re_engages: int = 0  # presses again after a disengage on the way (tests/remote/scenario.py)
@@ -155,10 +158,14 @@ class RemoteOperator:
 
     def _on_link(self, message) -> None:
         self.channels["link"].send(message)  # the gateway's ping, echoed unchanged
+        if isinstance(message, bytes) and len(message) == PING.size:  # same host, same clock: its one-way time
+            self.pings.append((time.monotonic(), time.monotonic() - PING.unpack(message)[2]))
 
     def _on_camera(self, message) -> None:
-        self.messages.append({"type": "camera_frame", "bytes": len(message)})
-        self.frames.append((time.monotonic(), decode_frame(message).header.capture_monotonic_s))
+        frame = self._assembler.add(message)  # GLVP parts: the whole frame with its last part
+        if frame is not None:
+            self.messages.append({"type": "camera_frame", "bytes": len(frame.jpeg)})
+            self.frames.append((time.monotonic(), frame.header.capture_monotonic_s))
 
     def send_haptic(self, position_m=(0.0, 0.0, 0.0), buttons: int = ENGAGE, gripper: float = 0.0) -> None:
         self.seq += 1

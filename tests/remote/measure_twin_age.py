@@ -8,9 +8,11 @@ The client opens `haptic`, `twin`, `command` and `link`, sends a 200 Hz haptic s
 so nothing moves) and reads the states on `twin` (unordered, no retransmissions: a lost state
 is gone, the next one is not held behind it). Both ends read the same CLOCK_MONOTONIC, so a
 state's age is its arrival minus its `t`. Prints one JSON line: states/s, age p50 / p99 (ms),
-the profile's one-way delay, the video's fps and frame age (--cameras), the haptic stream
-(packets sent, accepted by the cell, the uplink's measured loss, accepted / (sent × (1 − loss))),
-GLF1 replies per packet, and the link figures the gateway reported in the last state.
+the profile's one-way delay and the path's own (p50 / p99 of the cell-to-operator packets' time
+in the impairment stage, and of the gateway's pings as the client got them: the age a state
+would have with no queue of its own), the video's fps and frame age (--cameras), the haptic
+stream (packets sent, accepted by the cell, the uplink's measured loss, accepted / (sent ×
+(1 − loss))), GLF1 replies per packet, and the link figures the gateway reported in the last state.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
             await op.command({"type": "command", "command": "camera", "camera": camera, "enabled": True}, 10.0)
         await asyncio.sleep(2.0)   # the link's first figures, SCTP's window opened
         first_state, first_frame, sent0, replies0 = len(op.states), len(op.frames), op.seq, len(op.replies)
+        first_ping = len(op.pings)
         accepted0, up0 = await asyncio.to_thread(accepted, cell, net.cell), net.counts()["up"]
         t0 = time.monotonic()
         while time.monotonic() - t0 < seconds:
@@ -62,7 +65,8 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
             await asyncio.sleep(0.005)
         elapsed_s = time.monotonic() - t0
         await asyncio.sleep(p_one_way_s(net) * 2)   # the last packets' way across
-        accepted1, up1 = await asyncio.to_thread(accepted, cell, net.cell), net.counts()["up"]
+        accepted1, counts = await asyncio.to_thread(accepted, cell, net.cell), net.counts()
+        up1, down = counts["up"], counts["down"]
         sent = op.seq - sent0
         loss = (up1.dropped - up0.dropped) / max(1, up1.received - up0.received)
         window = op.states[first_state:]
@@ -70,6 +74,9 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
         frame_ages = [received_s - capture_s for received_s, capture_s in op.frames[first_frame:]]
         return {"states_per_s": round(len(window) / elapsed_s, 1), "age_ms_p50": pct_ms(ages, 50),
                 "age_ms_p99": pct_ms(ages, 99), "age_ms_max": pct_ms(ages, 100),
+                "path_one_way_ms_p50": down.held_ms_p50, "path_one_way_ms_p99": down.held_ms_p99,
+                "ping_one_way_ms_p50": pct_ms([d for _, d in op.pings[first_ping:]], 50),
+                "ping_one_way_ms_p99": pct_ms([d for _, d in op.pings[first_ping:]], 99),
                 "video_fps": round(len(frame_ages) / elapsed_s, 1), "frame_age_ms_p50": pct_ms(frame_ages, 50),
                 "frame_age_ms_p99": pct_ms(frame_ages, 99),
                 "haptic_sent": sent, "haptic_accepted": accepted1 - accepted0, "uplink_loss": round(loss, 4),
