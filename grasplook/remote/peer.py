@@ -271,10 +271,11 @@ class Peer:
         return sum(channel.bufferedAmount for channel in self.channels.values())
 
     def _room_for(self, max_backlog_bytes: int) -> bool:
-        """Whether a state or frame may go now without piling up in front of haptic replies. (Not
-        "while the congestion window has room": SCTP grows its window only while it is fully used,
-        RFC 4960 7.2.1, so that rule kept it small and the twin at ~20 Hz on `continental`.)"""
-        return self.backlog_bytes() <= max_backlog_bytes
+        """Whether a state may go now without piling up in front of haptic replies: what waits
+        for SCTP's window, and on the other channels. Video parts handed over are not counted:
+        they go onto an idle association and fit the window (grasplook/remote/video.py)."""
+        waiting = sum(channel.bufferedAmount for label, channel in self.channels.items() if label != CAMERA)
+        return waiting + self._sctp_backlog()[0] <= max_backlog_bytes
 
     def _state(self, text: str) -> None:
         channel = self.channels.get(TWIN)

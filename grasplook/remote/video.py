@@ -46,7 +46,8 @@ INITIAL_BUDGET_BYTES = 16_384
 MIN_BUDGET_BYTES = 3_000
 MAX_BUDGET_BYTES = 262_144    # 20 Mbit/s for 100 ms
 MIN_PART_BYTES = 1_146      # one SCTP DATA chunk of aiortc's (1 160 bytes) with the part's header
-MAX_PART_BYTES = 16_384
+MAX_PART_BYTES = 4 * 1_160 - 14  # SCTP sends at most 4 packets at once (its burst limit): a bigger part
+                                  # would wait in its queue, a state behind it
 
 
 @dataclass

@@ -8,11 +8,13 @@ with a control token and a self-signed certificate, optionally inside a network 
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import ssl
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -20,6 +22,7 @@ from pathlib import Path
 from grasplook.runner import stop_child
 from grasplook.twin.tls import make_cert
 from tests.e2e.daemon import EPHEMERAL, Daemon
+from tests.net import netns
 
 TOKEN = "remote-test-token-0123456789"
 
@@ -93,3 +96,22 @@ class Cell:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def in_namespace(namespace, coroutine_function):
+    """Run an asyncio session in a thread of its own inside *namespace*; its result or its exception."""
+    outcome = {}
+
+    def run():
+        try:
+            with netns.inside(namespace):
+                outcome["result"] = asyncio.run(coroutine_function())
+        except BaseException as exc:  # re-raised in the test
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run, name=f"operator-{namespace}")
+    thread.start()
+    thread.join(150)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["result"]

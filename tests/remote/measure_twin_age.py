@@ -29,10 +29,9 @@ from pathlib import Path
 from grasplook.twin.compact import SUBPROTOCOL
 from tests.net import netns
 from tests.net.impairment import profile
-from tests.remote.cell import Cell
+from tests.remote.cell import Cell, in_namespace
 from tests.remote.client import RemoteOperator
 from tests.remote.measure_gateway import CAMERAS
-from tests.remote.test_remote_wan import in_namespace
 from tests.twin.measure_link import pct_ms
 from tests.twin.measure_profile import haptic_accepted
 

@@ -1,6 +1,7 @@
 """The browser viewer over WebRTC across the test network: headless Chromium in the operator's
 namespace opens https://GATEWAY/?remote=1 (the gateway serves the viewer and takes its offer),
-under `continental`; the arm is drawn and the banner shows the link's figures.
+under `continental`; the arm is drawn, the banner shows the link's figures, and a camera opted in
+to arrives over `camera` (GLVP parts, put back together by webrtc.js) and is shown.
 
 Root, Debian's chromium and chromium-driver; skipped with the reason elsewhere. About 30 s of a
 browser drawing on the CPU: `make test-wan` runs it (WAN_PROFILES set), `make test` does not."""
@@ -19,6 +20,7 @@ from grasplook.config import Settings
 from tests.net import netns
 from tests.net.impairment import PROFILES
 from tests.remote.cell import Cell
+from tests.remote.measure_gateway import CAMERAS
 from tests.remote.observer import StateObserver
 from tests.web.viewer_helpers import arm_pixels, wait_for
 
@@ -55,7 +57,7 @@ def test_the_viewer_over_webrtc_under_continental(tmp_path):
     outcome = {}
     with netns.TwoPlaces(p, tag="wview", seed=5) as net, \
             Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP,
-                 extra_env={"GRASPLOOK_REMOTE__ALLOW_VIEWERS": "true"}) as cell:
+                 extra_env={"GRASPLOOK_REMOTE__ALLOW_VIEWERS": "true", "GRASPLOOK_VIDEO": CAMERAS}) as cell:
         observer = StateObserver(cell.daemon.twin_url, cell.cafile, namespace=net.cell).start()
         page = cell.whip_url.removesuffix("/webrtc") + "/?remote=1"
 
@@ -78,6 +80,8 @@ def test_the_viewer_over_webrtc_under_continental(tmp_path):
                         " JSON.stringify(window.grasplookViewer.twin._ws.link)]")
                     outcome["link"] = json.loads(link)
                     outcome["states"] = driver.execute_script("return window.grasplookViewer.twin.statesReceived")
+                    driver.execute_script("document.getElementById('camera-enabled').click()")  # the panel's camera
+                    wait_for(driver, "document.getElementById('camera').naturalWidth === 640", 30)
                     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
                     shot = SCREENSHOTS / "remote-viewer-continental.png"
                     driver.save_screenshot(str(shot))

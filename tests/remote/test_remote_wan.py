@@ -6,19 +6,19 @@ delay, jitter, loss and rate between them, and a real cut of the link.
 (WAN_PROFILES="lan metro continental poor"). Root only: skipped with the reason elsewhere.
 """
 
-import asyncio
 import os
-import threading
 
 import pytest
 
 from grasplook.config import Settings
+from grasplook.twin.compact import SUBPROTOCOL
 from tests.e2e.daemon import disengages_in
 from tests.net import netns
 from tests.net.impairment import PROFILES
-from tests.remote import scenario
-from tests.remote.cell import Cell
+from tests.remote import measure_twin_age, scenario
+from tests.remote.cell import Cell, in_namespace
 from tests.remote.client import RemoteOperator
+from tests.remote.measure_gateway import CAMERAS
 from tests.remote.observer import StateObserver
 
 STACKS_MS = 10.0
@@ -26,25 +26,6 @@ SETTINGS = Settings()
 WAN_PROFILES = os.environ.get("WAN_PROFILES", "continental").split()
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(180),
               pytest.mark.skipif(netns.available() is not None, reason=str(netns.available()))]
-
-
-def in_namespace(namespace, coroutine_function):
-    """Run an asyncio session in a thread of its own inside *namespace*; its result or its exception."""
-    outcome = {}
-
-    def run():
-        try:
-            with netns.inside(namespace):
-                outcome["result"] = asyncio.run(coroutine_function())
-        except BaseException as exc:  # re-raised in the test
-            outcome["error"] = exc
-
-    thread = threading.Thread(target=run, name=f"operator-{namespace}")
-    thread.start()
-    thread.join(150)
-    if "error" in outcome:
-        raise outcome["error"]
-    return outcome["result"]
 
 
 @pytest.mark.parametrize("name", ["lan", "metro", "continental", "poor"])
@@ -102,3 +83,20 @@ async def session(cell, observer, net):
         return error_m, link, cut, pressed, released, op.re_engages
     finally:
         await op.close()
+
+
+@pytest.mark.parametrize("name", ["lan", "metro", "continental", "poor"])
+def test_video_gives_way_to_the_twin_across_the_profile(name, tmp_path):
+    """Both cameras on `camera` beside the compact twin and a 200 Hz haptic stream: the frames
+    arrive whole from their GLVP parts, and the twin keeps its rate and, at p99, stays within
+    40 ms of the path's own one-way delay (what the impairment stage held each packet)."""
+    if name not in WAN_PROFILES:
+        pytest.skip(f"{name}: `make test-wan` runs every profile (WAN_PROFILES)")
+    with netns.TwoPlaces(PROFILES[name], tag=f"v{name[:3]}", seed=7) as net, \
+            Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP, extra_env={"GRASPLOOK_VIDEO": CAMERAS}) as cell:
+        figures = in_namespace(net.operator, lambda: measure_twin_age.session(cell, net, 5.0, SUBPROTOCOL, True))
+    print(f"{name} with both cameras: {figures}")
+    assert figures["states_per_s"] >= 45, figures
+    assert figures["age_ms_p99"] <= figures["path_one_way_ms_p99"] + 40, figures
+    assert figures["video_fps"] >= (5 if name != "poor" else 0.2), figures  # poor: degrading, not gone
+    assert figures["replies_per_packet"] >= 0.9 and figures["accepted_over_sent_minus_loss"] >= 0.95, figures
