@@ -1,6 +1,7 @@
 """The twin's rate and age over WebRTC across one of the test network's profiles (root; Linux).
 
     .venv/bin/python -m tests.remote.measure_twin_age poor [--seconds 8] [--perception] [--compact] [--cameras]
+        [--figure docs/twin-vs-video-poor.png]
 
 `serve --mock` and the gateway in the cell's namespace (tests/remote/cell.py), the independent
 aiortc client (tests/remote/client.py) in the operator's, the profile's router between them.
@@ -46,7 +47,9 @@ def accepted(cell: Cell, namespace: str) -> int:
     return haptic_accepted(text)
 
 
-async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protocol: str, cameras: bool) -> dict:
+async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protocol: str, cameras: bool,
+                  series: dict | None = None) -> dict:
+    """The figures; *series*, if given, gets each state's and frame's (arrival s, age s) for a plot."""
     namespace = net.operator
     op = RemoteOperator(cell.whip_url, cell.token, cell.cafile, namespace=namespace)
     labels = ("haptic", "twin", "command", "link") + (("camera",) if cameras else ())
@@ -71,6 +74,9 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
         window = op.states[first_state:]
         ages = [received_s - state["t"] for received_s, state in window if "t" in state]
         frame_ages = [received_s - capture_s for received_s, capture_s in op.frames[first_frame:]]
+        if series is not None:
+            series["twin"] = [(got_s - t0, got_s - state["t"]) for got_s, state in window if "t" in state]
+            series["video"] = [(got_s - t0, got_s - capture_s) for got_s, capture_s in op.frames[first_frame:]]
         return {"states_per_s": round(len(window) / elapsed_s, 1), "age_ms_p50": pct_ms(ages, 50),
                 "age_ms_p99": pct_ms(ages, 99), "age_ms_max": pct_ms(ages, 100),
                 "path_one_way_ms_p50": down.held_ms_p50, "path_one_way_ms_p99": down.held_ms_p99,
@@ -90,6 +96,36 @@ def p_one_way_s(net: netns.TwoPlaces) -> float:
     return net.upstream.delay_s + 4 * net.upstream.jitter_s
 
 
+def plot(path: str, name: str, series: dict, figures: dict) -> None:
+    """The twin's and the video's age at the operator over the run, the path's own one-way delay
+    behind them (PNG, matplotlib headless)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 5), dpi=110)
+    ax.axhspan(figures["path_one_way_ms_p50"], figures["path_one_way_ms_p99"], color="0.9",
+               label="the path's own one-way delay, p50-p99")
+    if series["video"]:
+        t, age = zip(*series["video"])
+        ax.plot(t, [a * 1e3 for a in age], "o", ms=4, color="tab:red",
+                label=f"video frames ({figures['video_fps']} fps, p50 {figures['frame_age_ms_p50']} ms)")
+    t, age = zip(*series["twin"])
+    ax.plot(t, [a * 1e3 for a in age], ".", ms=2, color="tab:blue",
+            label=f"twin states ({figures['states_per_s']}/s, p50 / p99 {figures['age_ms_p50']} / "
+                  f"{figures['age_ms_p99']} ms)")
+    ax.set_yscale("log")
+    ax.set_xlabel("time in the run (s)")
+    ax.set_ylabel("age at the operator (ms)")
+    ax.set_title(f"The twin against the video over WebRTC, `{name}`, both cameras on")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, fontsize=8, frameon=False)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("profile", help="lan, metro, continental or poor (tests/net/impairment.py)")
@@ -100,6 +136,7 @@ def main() -> None:
                         help="the wrist and isometric mock cameras (640x360, 15 fps) opted in to on `camera`")
     parser.add_argument("--perception", action="store_true",
                         help="the mock camera and the detector on (their objects in every state)")
+    parser.add_argument("--figure", metavar="PNG", help="also plot the twin's and the video's age over the run")
     args = parser.parse_args()
     problem = netns.available()
     if problem is not None:
@@ -111,8 +148,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="gl-twin-age-") as scratch, \
             netns.TwoPlaces(p, tag=f"a{args.profile[:3]}", seed=7) as net, \
             Cell(Path(scratch), netns=net.cell, gateway_host=netns.CELL_IP, extra_env=extra) as cell:
-        figures = in_namespace(net.operator, lambda: session(cell, net, args.seconds,
-                                                                   SUBPROTOCOL if args.compact else "", args.cameras))
+        series: dict = {}
+        figures = in_namespace(net.operator, lambda: session(cell, net, args.seconds, SUBPROTOCOL if args.compact
+                                                                   else "", args.cameras, series))
+    if args.figure:
+        plot(args.figure, args.profile, series, figures)
     print(json.dumps({"profile": args.profile, "one_way_ms": round(p.delay_s * 1e3, 1),
                       "perception": args.perception, "compact": args.compact, "cameras": args.cameras,
                       **figures}))
