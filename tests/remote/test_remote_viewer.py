@@ -1,7 +1,9 @@
 """The browser viewer over WebRTC across the test network: headless Chromium in the operator's
 namespace opens https://GATEWAY/?remote=1 (the gateway serves the viewer and takes its offer),
 under `continental`; the arm is drawn, the banner shows the link's figures, and a camera opted in
-to arrives over `camera` (GLVP parts, put back together by webrtc.js) and is shown.
+to arrives over `camera` (GLVP parts, put back together by webrtc.js) and is shown; and the
+WebXR page the same way (`?remote=1&mode=xr`, IWER's emulated Quest 3 as tests/web/test_xr.py):
+the session draws, the joints follow the daemon's, the VR camera panel is fed over `camera`.
 
 Root, Debian's chromium and chromium-driver; skipped with the reason elsewhere. About 30 s of a
 browser drawing on the CPU: `make test-wan` runs it (WAN_PROFILES set), `make test` does not."""
@@ -22,7 +24,7 @@ from tests.net.impairment import PROFILES
 from tests.remote.cell import Cell
 from tests.remote.measure_gateway import CAMERAS
 from tests.remote.observer import StateObserver
-from tests.web.viewer_helpers import arm_pixels, wait_for
+from tests.web.viewer_helpers import arm_pixels, inject_iwer, wait_for
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
@@ -50,6 +52,59 @@ def chromium():
         options.add_argument(flag)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(options=options, service=Service(CHROMEDRIVER)), profile
+
+
+def browse_in(net, page: str, steps) -> tuple[dict, BaseException | None]:
+    """Chromium in the operator's namespace at *page*; *steps(driver, outcome)* does the rest.
+    The outcome, and what went wrong (re-raised by the caller with the gateway's log)."""
+    outcome: dict = {}
+
+    def browse():  # chromedriver and Chromium start inside the operator's namespace
+        try:
+            with netns.inside(net.operator):
+                driver, profile = chromium()
+            try:
+                driver.set_page_load_timeout(30)
+                steps(driver, outcome)
+            finally:
+                driver.quit()
+                shutil.rmtree(profile, ignore_errors=True)
+        except BaseException as exc:  # re-raised in the test
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=browse, name="remote-viewer")
+    thread.start()
+    thread.join(120)
+    return outcome, outcome.pop("error", None)
+
+
+def test_the_webxr_page_over_webrtc_under_continental(tmp_path):
+    def steps(driver, outcome):
+        inject_iwer(driver)
+        driver.get(page)
+        wait_for(driver, "window.grasplookViewer && window.grasplookViewer.twin.status === 'connected'", 30)
+        wait_for(driver, "window.grasplookViewer.xr && !document.getElementById('enter-vr').disabled", 30)
+        driver.find_element("id", "enter-vr").click()
+        wait_for(driver, "window.grasplookViewer.xr.presenting && window.grasplookViewer.xr.xrFrames > 10", 30)
+        outcome["joint_error_m"] = driver.execute_script("""
+            const v = window.grasplookViewer, s = v.scene, q = v.twin.state.robot.q;
+            s.update({...v.twin.state, robot: {...v.twin.state.robot, q}});
+            const want = v.fk.linkFrames(v.twin.hello.kinematics, q).map(v.fk.positionOf);
+            return Math.max(...s.jointMeshes.slice(1).map((m, i) => {
+                const got = v.xr.baseOf(m); return Math.hypot(...got.map((g, k) => g - want[i + 1][k])); }));""")
+        wait_for(driver, "window.grasplookViewer.xr.panel.updates >= 3", 40)  # frames over `camera`
+        outcome["banner"] = driver.execute_script("return document.getElementById('link-banner').textContent")
+
+    with netns.TwoPlaces(PROFILES["continental"], tag="wxr", seed=5) as net, \
+            Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP,
+                 extra_env={"GRASPLOOK_REMOTE__ALLOW_VIEWERS": "true", "GRASPLOOK_VIDEO": CAMERAS}) as cell:
+        page = cell.whip_url.removesuffix("/webrtc") + "/?remote=1&mode=xr"
+        outcome, error = browse_in(net, page, steps)
+        gateway_log = cell.gateway_text()
+    if error is not None:
+        raise AssertionError(f"the WebXR page over WebRTC failed; gateway log:\n{gateway_log[-3000:]}") from error
+    assert outcome["joint_error_m"] < 2e-3, outcome
+    assert "WebRTC · RTT" in outcome["banner"] and "connected as viewer" in gateway_log
 
 
 def test_the_viewer_over_webrtc_under_continental(tmp_path):

@@ -7,25 +7,15 @@ from __future__ import annotations
 import json
 import math
 import time
-from pathlib import Path
 
 import pytest
 from test_viewer_daemon import run_daemon
-from viewer_helpers import wait_for
+from viewer_helpers import inject_iwer, wait_for
 
 from tests.e2e.daemon import disengages_in, stopped_by
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-IWER = Path(__file__).resolve().parent / "vendor" / "iwer.min.js"
 TOKEN = "xr-test-token"
-INSTALL = """
-;(() => {
-  const device = new IWER.XRDevice(IWER.metaQuest3);
-  device.installRuntime({ forceInstall: true });
-  device.stereoEnabled = true;
-  window.xrDevice = device;
-})();
-"""
 
 
 @pytest.fixture(scope="module")
@@ -34,10 +24,6 @@ def xr_daemon(tmp_path_factory):  # one daemon for the module's tests: a start c
                           GRASPLOOK_MAPPING__SCALE="2",
                           # SwiftShader draws both eyes at a few Hz on a loaded CI machine: a longer stale limit
                           GRASPLOOK_HAPTIC__STALE_S="0.5")
-
-
-def _inject_iwer(browser) -> None:
-    browser.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": IWER.read_text() + INSTALL})
 
 
 def _tcp(browser):
@@ -76,7 +62,7 @@ def _engage(browser, daemon, tries: int = 5) -> None:
 @pytest.mark.timeout(240)
 def test_vr_session_on_the_real_daemon(browser, screenshot, xr_daemon):
     daemon = xr_daemon
-    _inject_iwer(browser)
+    inject_iwer(browser)
     origin = daemon["twin_url"].replace("ws://", "http://").removesuffix("/twin")
     browser.get(origin + "/")
     wait_for(browser, "document.getElementById('conn').dataset.state === 'connected'", 20)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -27,3 +28,19 @@ def arm_pixels(png_path) -> int:
     image = cv2.imread(str(png_path))  # BGR
     b, g, r = (image[:, :, i].astype(int) for i in range(3))
     return int(np.count_nonzero((r > 120) & (r - g > 40) & (g - b > 30) & (b < 110)))
+
+
+IWER = Path(__file__).resolve().parent / "vendor" / "iwer.min.js"
+IWER_INSTALL = """
+;(() => {
+  const device = new IWER.XRDevice(IWER.metaQuest3);
+  device.installRuntime({ forceInstall: true });
+  device.stereoEnabled = true;
+  window.xrDevice = device;
+})();
+"""
+
+
+def inject_iwer(driver) -> None:
+    """IWER's emulated Meta Quest 3 (forceInstall) in every page the driver loads from now on."""
+    driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": IWER.read_text() + IWER_INSTALL})
