@@ -23,7 +23,6 @@ from tests.net import netns
 from tests.net.impairment import PROFILES
 from tests.remote.cell import Cell
 from tests.remote.measure_gateway import CAMERAS
-from tests.remote.observer import StateObserver
 from tests.web.viewer_helpers import arm_pixels, inject_iwer, wait_for
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
@@ -54,9 +53,21 @@ def chromium():
     return webdriver.Chrome(options=options, service=Service(CHROMEDRIVER)), profile
 
 
+def open_page(tmp_path, tag: str, query: str, steps) -> tuple[dict, str]:
+    """The cell (viewers allowed, both mock cameras) under `continental`, Chromium in the operator's
+    namespace at the gateway's *query* (IWER installed for ?mode=xr); *steps(driver, outcome)* does
+    the rest. The outcome and the gateway's log; what went wrong is raised with that log."""
+    with netns.TwoPlaces(PROFILES["continental"], tag=tag, seed=5) as net, \
+            Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP,
+                 extra_env={"GRASPLOOK_REMOTE__ALLOW_VIEWERS": "true", "GRASPLOOK_VIDEO": CAMERAS}) as cell:
+        outcome, error = browse_in(net, cell.whip_url.removesuffix("/webrtc") + query, steps)
+        gateway_log = cell.gateway_text()
+    if error is not None:
+        raise AssertionError(f"{query} over WebRTC failed; gateway log:\n{gateway_log[-3000:]}") from error
+    return outcome, gateway_log
+
+
 def browse_in(net, page: str, steps) -> tuple[dict, BaseException | None]:
-    """Chromium in the operator's namespace at *page*; *steps(driver, outcome)* does the rest.
-    The outcome, and what went wrong (re-raised by the caller with the gateway's log)."""
     outcome: dict = {}
 
     def browse():  # chromedriver and Chromium start inside the operator's namespace
@@ -65,6 +76,9 @@ def browse_in(net, page: str, steps) -> tuple[dict, BaseException | None]:
                 driver, profile = chromium()
             try:
                 driver.set_page_load_timeout(30)
+                if "mode=xr" in page:
+                    inject_iwer(driver)
+                driver.get(page)
                 steps(driver, outcome)
             finally:
                 driver.quit()
@@ -80,8 +94,6 @@ def browse_in(net, page: str, steps) -> tuple[dict, BaseException | None]:
 
 def test_the_webxr_page_over_webrtc_under_continental(tmp_path):
     def steps(driver, outcome):
-        inject_iwer(driver)
-        driver.get(page)
         wait_for(driver, "window.grasplookViewer && window.grasplookViewer.twin.status === 'connected'", 30)
         wait_for(driver, "window.grasplookViewer.xr && !document.getElementById('enter-vr').disabled", 30)
         driver.find_element("id", "enter-vr").click()
@@ -95,66 +107,34 @@ def test_the_webxr_page_over_webrtc_under_continental(tmp_path):
         wait_for(driver, "window.grasplookViewer.xr.panel.updates >= 3", 40)  # frames over `camera`
         outcome["banner"] = driver.execute_script("return document.getElementById('link-banner').textContent")
 
-    with netns.TwoPlaces(PROFILES["continental"], tag="wxr", seed=5) as net, \
-            Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP,
-                 extra_env={"GRASPLOOK_REMOTE__ALLOW_VIEWERS": "true", "GRASPLOOK_VIDEO": CAMERAS}) as cell:
-        page = cell.whip_url.removesuffix("/webrtc") + "/?remote=1&mode=xr"
-        outcome, error = browse_in(net, page, steps)
-        gateway_log = cell.gateway_text()
-    if error is not None:
-        raise AssertionError(f"the WebXR page over WebRTC failed; gateway log:\n{gateway_log[-3000:]}") from error
+    outcome, gateway_log = open_page(tmp_path, "wxr", "/?remote=1&mode=xr", steps)
     assert outcome["joint_error_m"] < 2e-3, outcome
     assert "WebRTC · RTT" in outcome["banner"] and "connected as viewer" in gateway_log
 
 
 def test_the_viewer_over_webrtc_under_continental(tmp_path):
     p = PROFILES["continental"]
-    outcome = {}
-    with netns.TwoPlaces(p, tag="wview", seed=5) as net, \
-            Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP,
-                 extra_env={"GRASPLOOK_REMOTE__ALLOW_VIEWERS": "true", "GRASPLOOK_VIDEO": CAMERAS}) as cell:
-        observer = StateObserver(cell.daemon.twin_url, cell.cafile, namespace=net.cell).start()
-        page = cell.whip_url.removesuffix("/webrtc") + "/?remote=1"
 
-        def browse():  # chromedriver and Chromium start inside the operator's namespace
-            try:
-                with netns.inside(net.operator):
-                    driver, profile = chromium()
-                try:
-                    driver.set_page_load_timeout(30)
-                    driver.get(page)
-                    wait_for(driver, "window.grasplookViewer && window.grasplookViewer.twin.status === 'connected'",
-                             30)
-                    wait_for(driver, "window.grasplookViewer.sceneError === null && "
-                                     "window.grasplookViewer.scene.lastJointPositions.length === 7", 30)
-                    wait_for(driver, "window.grasplookViewer.twin.statesReceived > 50", 20)
-                    wait_for(driver, "/RTT [0-9]/.test((document.getElementById('link-banner') || {}).textContent)", 20)
-                    # the banner and the link it shows, read at one instant (the transport keeps it)
-                    outcome["banner"], link = driver.execute_script(
-                        "return [document.getElementById('link-banner').textContent,"
-                        " JSON.stringify(window.grasplookViewer.twin._ws.link)]")
-                    outcome["link"] = json.loads(link)
-                    outcome["states"] = driver.execute_script("return window.grasplookViewer.twin.statesReceived")
-                    driver.execute_script("document.getElementById('camera-enabled').click()")  # the panel's camera
-                    wait_for(driver, "document.getElementById('camera').naturalWidth === 640", 30)
-                    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-                    shot = SCREENSHOTS / "remote-viewer-continental.png"
-                    driver.save_screenshot(str(shot))
-                    outcome["arm_pixels"] = arm_pixels(shot)
-                finally:
-                    driver.quit()
-                    shutil.rmtree(profile, ignore_errors=True)
-            except BaseException as exc:  # re-raised in the test
-                outcome["error"] = exc
+    def steps(driver, outcome):
+        wait_for(driver, "window.grasplookViewer && window.grasplookViewer.twin.status === 'connected'", 30)
+        wait_for(driver, "window.grasplookViewer.sceneError === null && "
+                         "window.grasplookViewer.scene.lastJointPositions.length === 7", 30)
+        wait_for(driver, "window.grasplookViewer.twin.statesReceived > 50", 20)
+        wait_for(driver, "/RTT [0-9]/.test((document.getElementById('link-banner') || {}).textContent)", 20)
+        # the banner and the link it shows, read at one instant (the transport keeps it)
+        outcome["banner"], link = driver.execute_script(
+            "return [document.getElementById('link-banner').textContent,"
+            " JSON.stringify(window.grasplookViewer.twin._ws.link)]")
+        outcome["link"] = json.loads(link)
+        outcome["states"] = driver.execute_script("return window.grasplookViewer.twin.statesReceived")
+        driver.execute_script("document.getElementById('camera-enabled').click()")  # the panel's camera
+        wait_for(driver, "document.getElementById('camera').naturalWidth === 640", 30)
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+        shot = SCREENSHOTS / "remote-viewer-continental.png"
+        driver.save_screenshot(str(shot))
+        outcome["arm_pixels"] = arm_pixels(shot)
 
-        thread = threading.Thread(target=browse, name="remote-viewer")
-        thread.start()
-        thread.join(120)
-        observer.stop()
-        gateway_log = cell.gateway_text()
-    if "error" in outcome:
-        raise AssertionError(f"the viewer over WebRTC failed; gateway log:\n{gateway_log[-3000:]}") \
-            from outcome["error"]
+    outcome, gateway_log = open_page(tmp_path, "wview", "/?remote=1", steps)
     assert outcome["states"] > 20
     assert outcome["arm_pixels"] > 2000, "the arm is not drawn"
     # The banner shows the link's figures, as state.link has them: the round trip never below the
