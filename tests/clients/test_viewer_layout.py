@@ -14,7 +14,6 @@ from __future__ import annotations
 import shutil
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
@@ -22,6 +21,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/twin_fake.py
 
 from twin_fake import OBJECT, FakeTwinThread  # noqa: E402
+
+from tests.web.viewer_helpers import wait_for  # noqa: E402
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 
@@ -130,20 +131,12 @@ def objects() -> list[dict]:
     return [dict(OBJECT, id=7 + i, position=list(p)) for i, p in enumerate(POSITIONS_M)]
 
 
-def wait_for(driver, script: str, timeout_s: float = 15.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if value := driver.execute_script(f"return {script};"):
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {script!r}")
-
-
 def open_page(browser, twin, mode: str, size: tuple[int, int]) -> dict:
     browser.set_window_size(*size)
     browser.get(f"http://127.0.0.1:{twin.port}/" + ("" if mode == "twin" else f"?mode={mode}"))
     if mode == "camera":
-        wait_for(browser, "!!window.grasplookViewer")
+        # after the hello: app.js builds its own tiles for hello.cameras then, over these
+        wait_for(browser, "!!(window.grasplookViewer && window.grasplookViewer.twin.hello)")
         browser.execute_script(TILES, ["Gripper camera", "Isometric view", "RealSense colour"])
         wait_for(browser, "[...document.querySelectorAll('.camera-tile img')].every((i) => i.naturalWidth === 640)")
     else:
