@@ -88,11 +88,14 @@ def test_demo_lists_labelled_instruments_within_10_s_and_keeps_them(browser, scr
                               f"(v, i) => Math.abs(v - {q0}[i]) > 1e-3)", 30)
         except AssertionError:
             pytest.xfail(f"the arm did not move in 30 s (the operator not engaged): {str(health(daemon))[:600]}")
-        counts, markers = [], []
-        for _ in range(20):
-            time.sleep(0.25)
-            counts.append(len(browser.execute_script(f"return {LABELS}")))
-            markers.append(browser.execute_script("return window.grasplookViewer.scene.objects.size"))
+        # sampled in the page (one round trip: each execute_script waits for a frame SwiftShader draws)
+        counts, markers = browser.execute_async_script(f"""
+            const done = arguments[arguments.length - 1], counts = [], markers = [];
+            const timer = setInterval(() => {{
+                counts.push({LABELS}.length);
+                markers.push(window.grasplookViewer.scene.objects.size);
+                if (counts.length === 20) {{ clearInterval(timer); done([counts, markers]); }}
+            }}, 250);""")
         listed = sum(c > 0 for c in counts)
         assert listed >= 14 and max(markers) >= 1, (f"while the arm moved: listed in {listed} of 20 samples "
                                                     f"{counts}, markers {markers}")
