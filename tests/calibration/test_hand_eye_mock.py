@@ -29,7 +29,7 @@ LOADED_MACHINE = {"GRASPLOOK_ROBOT__WATCHDOG_S": "0.3", "GRASPLOOK_CALIBRATION__
 def _settings(**calibration):
     s = Settings()
     camera = s.camera.model_copy(update={"mock": s.camera.mock.model_copy(update={"true_cam2flange": TRUE_POSE})})
-    cal = s.calibration.model_copy(update={"poses": 6, "speed_rad_s": 0.6, "accel_rad_s2": 1.5, "settle_s": 0.1,
+    cal = s.calibration.model_copy(update={"poses": 6, "speed_rad_s": 1.0, "accel_rad_s2": 3.0, "settle_s": 0.1,
                                            "deadman_timeout_s": 0.5, **calibration})
     robot = s.robot.model_copy(update={"watchdog_s": 0.3})
     return s.model_copy(update={"camera": camera, "calibration": cal, "robot": robot})
@@ -226,7 +226,8 @@ def test_cli_refuses_poses_rotating_about_one_axis(tmp_path):
     poses = tmp_path / "poses.json"
     poses.write_text(json.dumps({"q_rad": rows}))
     r = _cli(["hand-eye", "--mock", "--poses", str(poses)],
-             {"GRASPLOOK_CALIBRATION__SPEED_RAD_S": "0.8", "GRASPLOOK_CALIBRATION__SETTLE_S": "0.1"})
+             {"GRASPLOOK_CALIBRATION__SPEED_RAD_S": "1.0", "GRASPLOOK_CALIBRATION__ACCEL_RAD_S2": "3.0",
+              "GRASPLOOK_CALIBRATION__SETTLE_S": "0.1"})
     assert r.returncode == 1, r.stderr
     assert "one axis only" in r.stderr
 
