@@ -59,8 +59,8 @@ PING_INTERVAL_S = 0.1
 AUTH_ID = "gateway-auth"
 PENDING_COMMAND_MESSAGES = 64  # replies waiting for the command channel to open
 # Every channel shares one SCTP association, whose send queue is one FIFO behind one congestion
-# window: a state waits behind at most this much queued data of any channel, else it is skipped
-# (newest wins), so states never pile up in front of haptic replies when the window shrinks.
+# window: a state waits behind at most this much data queued on the other channels or for the
+# window, else it is skipped (newest wins), so states never pile up in front of haptic replies.
 TWIN_MAX_BUFFERED_BYTES = 4096
 VIDEO_POLL_S = 0.005  # a video part waiting for room: look again this soon
 # A force reply that waits is a stale force: beyond this much queued on `haptic`, replies are dropped.

@@ -10,10 +10,12 @@ rate: 4 640 bytes per round trip, 29 kB/s at 160 ms, about what the twin (50 sta
 GLF1 replies (200-1 000 /s) need together. Under `poor` (150 ms RTT, 3 % bursty loss) the window
 sat on its floor and the twin and the replies queued in aiortc a third of the time. So the
 window is kept at least ``HEADROOM`` times what that essential traffic puts in flight — its
-measured rate times the smoothed round trip — capped at ``MAX_FLOOR_BYTES``. That traffic is
-application-limited and small; on a link too narrow even for it the unordered channels lose
-states (newest wins) rather than queue them. Video gets no share of the floor: a video part goes
-only onto an idle association under its own delay-based budget (grasplook/remote/video.py).
+measured rate times the round trip (the pings' median; SCTP's own estimate until there is one)
+— capped at ``MAX_FLOOR_BYTES``. That traffic is application-limited and small; on a link too
+narrow even for it the unordered channels lose states (newest wins) rather than queue them.
+While a camera is on, the floor also holds the video's budget (grasplook/remote/video.py): a
+window sized by the queueing delay the pings see rather than by SCTP's halving at each random
+loss, which video never fills past its budget, so the twin's and the replies' share stays free.
 
 **FORWARD TSN.** A message on an unordered channel without retransmissions that is lost is
 abandoned, and the receiver is told to skip it with a FORWARD TSN (RFC 3758). aiortc sends one

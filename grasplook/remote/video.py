@@ -21,9 +21,10 @@ a part goes only when
 
 So on a narrow or lossy link the video's frame rate falls (and a frame with one part lost is
 lost) while the twin keeps its rate and age: under `poor` with both cameras on, the twin's age
-stayed within 10 ms of the path's own one-way delay at p50 and p99, the video at 0.3 frames/s
-and 1-2 s old (docs/remote.md). An earlier rule that stopped video whenever ``state.link`` said
-degraded is gone: it was there for whole frames, and left `poor` with no video at all.
+stayed within 7 ms of the path's own one-way delay at p50 and p99, the video at 0.7 frames/s
+and 1-2 s old; on `continental` the video ran at 20 frames/s beside it (docs/remote.md). An
+earlier rule that stopped video whenever ``state.link`` said degraded is gone: it was there for
+whole frames, and left `poor` with no video at all.
 
 Each camera has at most one frame waiting besides the one going out; a newer frame replaces it
 (the newest wins, none queues behind another of the same camera).
