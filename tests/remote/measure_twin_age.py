@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
+import re
 import ssl
 import tempfile
 import time
@@ -37,14 +39,16 @@ from tests.twin.measure_link import pct_ms
 from tests.twin.measure_profile import haptic_accepted
 
 
-def accepted(cell: Cell, namespace: str) -> int:
-    """The cell's haptic packets accepted so far (its /metrics, asked from inside its namespace)."""
+def accepted(cell: Cell, namespace: str) -> tuple[int, float]:
+    """The cell's haptic packets accepted so far, and the seconds its daemon spent in host stalls
+    (its /metrics, asked from inside its namespace)."""
     context = ssl.create_default_context(cafile=cell.cafile)
     context.check_hostname = False
     url = cell.daemon.endpoints["health_url"].removesuffix("/health") + "/metrics"
     with netns.inside(namespace):
         text = urllib.request.urlopen(url, timeout=10, context=context).read().decode()
-    return haptic_accepted(text)
+    stalled = re.search(r"^grasplook_host_stall_seconds_total (\S+)$", text, re.M)
+    return haptic_accepted(text), float(stalled.group(1)) if stalled else 0.0
 
 
 async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protocol: str, cameras: bool,
@@ -58,16 +62,20 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
         for camera in ("wrist", "isometric") if cameras else ():
             await op.command({"type": "command", "command": "camera", "camera": camera, "enabled": True}, 10.0)
         await asyncio.sleep(2.0)   # the link's first figures, SCTP's window opened
+        # This client's own collector out of the figures: in a large heap (pytest's) a full
+        # collection held the receiving thread for tens of ms, which read as the twin's age
+        # (p99 110-140 ms in pytest against 58-63 ms with the heap frozen, as outside it).
+        gc.freeze()
         first_state, first_frame, sent0, replies0 = len(op.states), len(op.frames), op.seq, len(op.replies)
         first_ping = len(op.pings)
-        accepted0, up0 = await asyncio.to_thread(accepted, cell, net.cell), net.counts()["up"]
+        (accepted0, stalled0_s), up0 = await asyncio.to_thread(accepted, cell, net.cell), net.counts()["up"]
         t0 = time.monotonic()
         while time.monotonic() - t0 < seconds:
             op.send_haptic(buttons=0)
             await asyncio.sleep(0.005)
         elapsed_s = time.monotonic() - t0
         await asyncio.sleep(p_one_way_s(net) * 2)   # the last packets' way across
-        accepted1, counts = await asyncio.to_thread(accepted, cell, net.cell), net.counts()
+        (accepted1, stalled1_s), counts = await asyncio.to_thread(accepted, cell, net.cell), net.counts()
         up1, down = counts["up"], counts["down"]
         sent = op.seq - sent0
         loss = (up1.dropped - up0.dropped) / max(1, up1.received - up0.received)
@@ -87,8 +95,10 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
                 "haptic_sent": sent, "haptic_accepted": accepted1 - accepted0, "uplink_loss": round(loss, 4),
                 "accepted_over_sent_minus_loss": round((accepted1 - accepted0) / max(1.0, sent * (1.0 - loss)), 3),
                 "replies_per_packet": round((len(op.replies) - replies0) / max(1, op.seq - sent0), 3),
+                "host_stall_ms": round((stalled1_s - stalled0_s) * 1e3, 1),
                 "link": op.state.get("link") if op.state else None}
     finally:
+        gc.unfreeze()
         await op.close()
 
 

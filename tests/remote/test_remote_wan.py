@@ -96,6 +96,9 @@ def test_video_gives_way_to_the_twin_across_the_profile(name, tmp_path):
             Cell(tmp_path, netns=net.cell, gateway_host=netns.CELL_IP, extra_env={"GRASPLOOK_VIDEO": CAMERAS}) as cell:
         figures = in_namespace(net.operator, lambda: measure_twin_age.session(cell, net, 5.0, SUBPROTOCOL, True))
     print(f"{name} with both cameras: {figures}")
+    assert figures["video_fps"] > 0 and figures["states_per_s"] > 0, figures
+    if figures["host_stall_ms"] > 0:  # the host froze the cell (make test-stalls): no age can be judged
+        pytest.skip(f"the daemon spent {figures['host_stall_ms']} ms in host stalls during the measurement")
     assert figures["states_per_s"] >= 45, figures
     assert figures["age_ms_p99"] <= figures["path_one_way_ms_p99"] + 40, figures
     assert figures["video_fps"] >= (5 if name != "poor" else 0.2), figures  # poor: degrading, not gone
