@@ -3,7 +3,8 @@
 // POST /webrtc on the page's own origin (the gateway, or the twin's port), the answer back.
 // Channels as docs/remote.md: `twin` and `camera` unordered with no retransmissions (`camera`
 // in GLVP parts, put back together here), `command` reliable, `link` echoed (the gateway
-// measures the round trip). No `haptic`: the viewer drives nothing by itself. The link's figures (state.link) are shown in a banner of its own.
+// measures the round trip). No `haptic`: the viewer drives nothing by itself. The link's figures
+// (state.link) are shown in a banner of its own.
 
 import { FrameAssembler, isFramePart } from "./twin_codec.js";
 
