@@ -12,6 +12,7 @@ import time
 
 import pytest
 
+from grasplook.daemon.stalls import StallMonitor
 from tests.net import netns
 from tests.net.impairment import PROFILES
 
@@ -101,21 +102,46 @@ def stream(sock, address, count, rate_hz=500.0, drain_s=1.0):
     return rtts
 
 
+class Unstalled:
+    """Whether the host froze this process (and the stage's, `make test-stalls`) while a figure
+    was measured: a frozen sender or stage holds packets past any profile, so then the test is
+    skipped, not judged. `since_now()` marks the measurement's start, `or_skip()` after the block."""
+
+    def __enter__(self) -> "Unstalled":
+        self.monitor = StallMonitor()
+        self.monitor.start()
+        self.since_s = time.monotonic()
+        return self
+
+    def since_now(self) -> None:
+        self.since_s = time.monotonic()
+
+    def __exit__(self, *exc) -> None:
+        self.stall = self.monitor.stall_between(self.since_s, time.monotonic())
+        self.monitor.stop()
+
+    def or_skip(self) -> None:
+        if self.stall is not None:
+            pytest.skip(f"a host stall of {self.stall.duration_s * 1e3:.0f} ms during the measurement")
+
+
 @pytest.mark.parametrize("name", ["lan", "metro", "continental", "poor"])
 def test_each_profile_measures_as_it_claims_between_the_namespaces(name):
     measured(name)
     p = PROFILES[name]
     count = 1500
-    with netns.TwoPlaces(p, tag=f"m{name[:3]}", seed=2) as net:
+    with netns.TwoPlaces(p, tag=f"m{name[:3]}", seed=2) as net, Unstalled() as unstalled:
         echo = Echo(net)
         sock = operator_socket(net)
         try:
             stream(sock, echo.address, 20, drain_s=0.5)  # ARP and routes settled first
+            unstalled.since_now()
             rtts = stream(sock, echo.address, count)
         finally:
             sock.close()
             echo.close()
         counts = net.counts()
+    unstalled.or_skip()
     rtt = list(rtts.values())
     mean = statistics.fmean(rtt)
     # Order-preserving jitter drifts between targets one jitter period apart, so a run of
@@ -145,12 +171,13 @@ def test_tbf_holds_the_profile_rate(name):
     p = PROFILES[name].without_rate().__class__(**{**PROFILES[name].__dict__, "loss": 0.0, "ge_p_good_to_bad": 0.0})
     rate = p.rate_bit_s
     size = 1200
-    with netns.TwoPlaces(p, tag=f"r{name[:3]}") as net:
+    with netns.TwoPlaces(p, tag=f"r{name[:3]}") as net, Unstalled() as unstalled:
         echo = Echo(net)
         sock = operator_socket(net)
         try:
             stream(sock, echo.address, 10, drain_s=0.3)
             echo.arrivals.clear()
+            unstalled.since_now()
             seconds, offered = 1.5, 1.5 * rate  # half as much again as the link carries
             interval = size * 8 / offered
             start = time.monotonic()
@@ -163,6 +190,7 @@ def test_tbf_holds_the_profile_rate(name):
         finally:
             sock.close()
             echo.close()
+    unstalled.or_skip()
     arrivals = [(t, b) for t, b in echo.arrivals if b == size]
     assert len(arrivals) > 50
     # the carried rate over the steady part (after the bucket's first burst)

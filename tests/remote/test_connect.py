@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from tests.e2e.daemon import engage_events_in
+from tests.e2e.daemon import disengages_in, engage_events_in
 from tests.e2e.test_kinesthetic_e2e import FLOOR_Z_M
 from tests.remote.cell import Cell
 
@@ -24,7 +24,10 @@ pytestmark = pytest.mark.slow
 def cell(tmp_path_factory):
     with Cell(tmp_path_factory.mktemp("connect"), extra_env={"GRASPLOOK_WORKSPACE__FLOOR_Z_M": f"{FLOOR_Z_M:.4f}",
                                                              "GRASPLOOK_PERCEPTION__ENABLED": "false",
-                                                             "GRASPLOOK_HAPTIC__STALE_S": "0.5"}) as c:
+                                                             "GRASPLOOK_HAPTIC__STALE_S": "0.5",
+                                                             # as tests/e2e/test_kinesthetic_e2e.py: a
+                                                             # loaded machine may pause the bridge
+                                                             "GRASPLOOK_ROBOT__WATCHDOG_S": "0.5"}) as c:
         yield c
 
 
@@ -39,7 +42,12 @@ def test_the_bridge_over_webrtc_feels_the_floor_rendered_at_the_handle(cell, tmp
                      "--csv", str(rows), "--webrtc", cell.whip_url, "--token", cell.token, "--cafile", cell.cafile)
     assert done.returncode == 0, done.stderr[-3000:]
     table = list(csv.DictReader(rows.open()))
-    assert max(float(r["fz_n"]) for r in table) > 1.0                 # the floor, through the link
+    felt_n = max(float(r["fz_n"]) for r in table)
+    if felt_n <= 1.0 and "host_stall" in disengages_in(cell.daemon.log()):
+        # the cell rightly let go in a host stall (make test-stalls) and the simulated hand holds
+        # its press: this run has one engagement, and it is gone
+        pytest.skip(f"a host stall disengaged the cell before the floor: {disengages_in(cell.daemon.log())}")
+    assert felt_n > 1.0                                                # the floor, through the link
     assert max(float(r["local_fz_n"]) for r in table) > 1.0           # the wall model came back: rendered here
     assert "force replies received" in done.stdout
     events = engage_events_in(cell.daemon.log())
