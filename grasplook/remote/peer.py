@@ -266,16 +266,16 @@ class Peer:
             self.meter.rtt_s = self._rtt_s()
         return self.meter.figures(time.monotonic())
 
-    def backlog_bytes(self) -> int:
-        """What waits to be sent on all of this peer's channels together (one association's queue)."""
-        return sum(channel.bufferedAmount for channel in self.channels.values())
+    def backlog_bytes(self, but: str | None = None) -> int:
+        """What waits to be sent on this peer's channels together (one association's queue), all
+        of them or all *but* one."""
+        return sum(channel.bufferedAmount for label, channel in self.channels.items() if label != but)
 
     def _room_for(self, max_backlog_bytes: int) -> bool:
         """Whether a state may go now without piling up in front of haptic replies: what waits
         for SCTP's window, and on the other channels. Video parts handed over are not counted:
         they go onto an idle association and fit the window (grasplook/remote/video.py)."""
-        waiting = sum(channel.bufferedAmount for label, channel in self.channels.items() if label != CAMERA)
-        return waiting + self._sctp_backlog()[0] <= max_backlog_bytes
+        return self.backlog_bytes(but=CAMERA) + self._sctp_backlog()[0] <= max_backlog_bytes
 
     def _state(self, text: str) -> None:
         channel = self.channels.get(TWIN)

@@ -93,20 +93,22 @@ def tune(association: Any, floor: Callable[[float | None], int]) -> bool:
         return False
     transmit = association._transmit
     loop = asyncio.get_running_loop()
-    next_forward_tsn_s = [0.0]
-    retry: list[asyncio.TimerHandle] = []
+    next_forward_tsn_s = 0.0
+    retry_pending = False
 
     async def tuned_transmit() -> None:
+        nonlocal next_forward_tsn_s, retry_pending
         association._cwnd = max(association._cwnd, floor(association._srtt))
         held = None
         if association._forward_tsn_chunk is not None:
             now_s = loop.time()
-            if now_s < next_forward_tsn_s[0]:
+            if now_s < next_forward_tsn_s:
                 held, association._forward_tsn_chunk = association._forward_tsn_chunk, None
-                if not retry:
-                    retry.append(loop.call_at(next_forward_tsn_s[0], send_held))
+                if not retry_pending:
+                    retry_pending = True
+                    loop.call_at(next_forward_tsn_s, send_held)
             else:
-                next_forward_tsn_s[0] = now_s + FORWARD_TSN_INTERVAL_S
+                next_forward_tsn_s = now_s + FORWARD_TSN_INTERVAL_S
         try:
             await transmit()
         finally:
@@ -114,7 +116,8 @@ def tune(association: Any, floor: Callable[[float | None], int]) -> bool:
                 association._forward_tsn_chunk = held  # unless a newer one replaced it meanwhile
 
     def send_held() -> None:
-        retry.clear()
+        nonlocal retry_pending
+        retry_pending = False
         if association._forward_tsn_chunk is not None and association.state == "connected":
             asyncio.ensure_future(tuned_transmit()).add_done_callback(_log_failure)
 

@@ -106,12 +106,13 @@ class ImpairmentStage:
             if self.cut:
                 counts.cut += 1
                 continue
-            departure_s = impairment.schedule(time.monotonic(), len(packet))
+            now_s = time.monotonic()
+            departure_s = impairment.schedule(now_s, len(packet))
             if departure_s is None or len(self.pending) >= MAX_PENDING:
                 counts.dropped += 1
                 continue
             self.sequence += 1
-            self.held_s[direction].append(departure_s - time.monotonic())
+            self.held_s[direction].append(departure_s - now_s)
             heapq.heappush(self.pending, (departure_s, self.sequence, fd, packet, direction))
 
     def _command(self) -> None:

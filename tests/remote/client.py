@@ -26,13 +26,13 @@ from dataclasses import dataclass, field
 from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
 from aiortc.rtcconfiguration import RTCIceTransportPolicy
 
-from grasplook.remote.peer import PING
 from grasplook.twin import compact
 from grasplook.video.header import FrameAssembler
 from tests.net import netns
 
 GLH1 = struct.Struct("<4sIdddddI")
 GLF1 = struct.Struct("<4sIddddI")
+PING = struct.Struct("<4sId")  # the gateway's ping on `link` (docs/remote.md): GLP1, sequence, its time
 ENGAGE = 1
 
 

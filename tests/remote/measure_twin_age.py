@@ -39,7 +39,7 @@ from tests.twin.measure_link import pct_ms
 from tests.twin.measure_profile import haptic_accepted
 
 
-def accepted(cell: Cell, namespace: str) -> tuple[int, float]:
+def cell_counts(cell: Cell, namespace: str) -> tuple[int, float]:
     """The cell's haptic packets accepted so far, and the seconds its daemon spent in host stalls
     (its /metrics, asked from inside its namespace)."""
     context = ssl.create_default_context(cafile=cell.cafile)
@@ -68,14 +68,14 @@ async def session(cell: Cell, net: netns.TwoPlaces, seconds: float, twin_protoco
         gc.freeze()
         first_state, first_frame, sent0, replies0 = len(op.states), len(op.frames), op.seq, len(op.replies)
         first_ping = len(op.pings)
-        (accepted0, stalled0_s), up0 = await asyncio.to_thread(accepted, cell, net.cell), net.counts()["up"]
+        (accepted0, stalled0_s), up0 = await asyncio.to_thread(cell_counts, cell, net.cell), net.counts()["up"]
         t0 = time.monotonic()
         while time.monotonic() - t0 < seconds:
             op.send_haptic(buttons=0)
             await asyncio.sleep(0.005)
         elapsed_s = time.monotonic() - t0
         await asyncio.sleep(p_one_way_s(net) * 2)   # the last packets' way across
-        (accepted1, stalled1_s), counts = await asyncio.to_thread(accepted, cell, net.cell), net.counts()
+        (accepted1, stalled1_s), counts = await asyncio.to_thread(cell_counts, cell, net.cell), net.counts()
         up1, down = counts["up"], counts["down"]
         sent = op.seq - sent0
         loss = (up1.dropped - up0.dropped) / max(1, up1.received - up0.received)
