@@ -23,13 +23,14 @@ help:
 
 # torch and torchvision alone take 5.6 GB in .venv (PyPI's x86_64 build carries CUDA) and pip
 # unpacks them in $$TMPDIR first: say so plainly before pip fails half-way with ENOSPC.
+# scripts/install_venv.py installs with uv (pip's own settings passed on; pip where uv fails,
+# or with GRASPLOOK_PIP=1).
 INSTALL_NEEDS_GB ?= 8
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || sh scripts/check_disk.sh $(INSTALL_NEEDS_GB) . "$${TMPDIR:-/tmp}"
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,foxglove,lerobot]'
+	$(PY) scripts/install_venv.py $(PY) -e '.[test,foxglove,lerobot]'
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
+import sys
 import threading
 
 from grasplook.realtime import lowest_priority
@@ -36,10 +38,18 @@ def set_process_name(name: str) -> None:
 def _child_main(target, conn, name, *args) -> None:
     """The child's entry: Ctrl-C in a terminal reaches the whole process group, but only the
     parent decides when a child ends (it closes the pipe), so the child ignores SIGINT rather
-    than dying mid-frame with a traceback."""
+    than dying mid-frame with a traceback.
+
+    Once the target returns the child leaves without the interpreter's teardown: it holds
+    nothing to save, and tearing torch down took 1.2 s of every detector's close (the parent
+    waits for the exit)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     set_process_name(name)
     target(conn, *args)
+    conn.close()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def requests(conn):
