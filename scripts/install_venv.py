@@ -57,7 +57,7 @@ def uv_options(settings: dict[str, list[str]]) -> list[str]:
 
 
 def install_with_uv(python: str, requirements: list[str]) -> bool:
-    venv = Path(python).resolve().parents[1]
+    venv = Path(python).absolute().parents[1]  # not resolve(): the venv's python links out of it
     uv = venv / "bin" / "uv"
     if not uv.exists():
         fetched = subprocess.run([python, "-m", "pip", "install", "--quiet", UV])
