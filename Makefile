@@ -56,11 +56,11 @@ lint: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m mypy
 
-# One process by default. TEST_WORKERS=N runs N pytest-xdist workers, a module at a time each,
-# the browser modules in one lane, the longest first (tests/run_order.py): on a machine with
-# cores to spare. On 2 vCPUs two workers took 505-525 s against 700 s and timed tests failed
-# beside each other (docs/benchmarks.md, "Install and the test suite").
-TEST_WORKERS ?= 0
+# Two pytest-xdist workers where there are two CPUs or more, one process on one CPU: a module at
+# a time each, the browser modules in one lane, the longest first (tests/run_order.py). On 2 vCPUs
+# two workers took 464 s against 695 s in one process (docs/benchmarks.md, "Install and the test
+# suite"). TEST_WORKERS=N runs N workers, TEST_WORKERS=0 one process.
+TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 1); [ "$$n" -ge 2 ] && echo 2 || echo 0)
 PARALLEL := $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)
 
 test: $(STAMP) system-deps lint

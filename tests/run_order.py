@@ -1,7 +1,7 @@
 """How `make test TEST_WORKERS=N` shares the suite between pytest-xdist workers, and in what order.
 
-`make test` runs one process by default: on this project's 2-vCPU machines two workers took
-505-525 s against 700 s, and timed tests failed beside each other. Where cores are to spare:
+`make test` runs two workers where the machine has two CPUs or more (464 s against 695 s in one
+process on this project's 2-vCPU machines), one process on one CPU; TEST_WORKERS=N sets it.
 
 Modules go to the workers whole (a module's daemon fixture starts once, on one worker), except
 the browser modules: Chromium draws on the CPU, and two of them at once on two cores ran four

@@ -23,7 +23,7 @@ from tests.net import netns
 from tests.net.impairment import PROFILES
 from tests.remote.cell import Cell
 from tests.remote.measure_gateway import CAMERAS
-from tests.web.viewer_helpers import arm_pixels, inject_iwer, wait_for
+from tests.web.viewer_helpers import ARM_SHARE_MIN, WINDOW_PX, arm_share, inject_iwer, wait_for
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
@@ -43,7 +43,7 @@ def chromium():
     options.binary_location = CHROMIUM
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage",
-                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--window-size=1280,800",
+                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--window-size={},{}".format(*WINDOW_PX),
                  f"--user-data-dir={profile}",
                  "--ignore-certificate-errors",  # the cell's self-signed certificate
                  # host candidates as addresses, not mDNS names (aiortc cannot resolve .local)
@@ -132,11 +132,11 @@ def test_the_viewer_over_webrtc_under_continental(tmp_path):
         SCREENSHOTS.mkdir(parents=True, exist_ok=True)
         shot = SCREENSHOTS / "remote-viewer-continental.png"
         driver.save_screenshot(str(shot))
-        outcome["arm_pixels"] = arm_pixels(shot)
+        outcome["arm_share"] = arm_share(shot)
 
     outcome, gateway_log = open_page(tmp_path, "wview", "/?remote=1", steps)
     assert outcome["states"] > 20
-    assert outcome["arm_pixels"] > 2000, "the arm is not drawn"
+    assert outcome["arm_share"] > ARM_SHARE_MIN, "the arm is not drawn"
     # The banner shows the link's figures, as state.link has them: the round trip never below the
     # path's (above it by the browser's own time too: headless Chromium draws the scene on the CPU
     # here, and echoes the gateway's pings between frames), "link degraded" exactly when it is.

@@ -12,6 +12,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/twin_fake.py
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # viewer_helpers.py
 
+from viewer_helpers import WINDOW_PX  # noqa: E402  (found through the path above)
+
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
@@ -32,7 +34,7 @@ def browser():
                  "--disable-dev-shm-usage",
                  # WebGL on the CPU (SwiftShader): Chromium no longer falls back to it silently.
                  "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                 "--window-size=1280,800", f"--user-data-dir={profile}",
+                 "--window-size={},{}".format(*WINDOW_PX), f"--user-data-dir={profile}",
                  # a LAN-style name for the daemon on loopback: not a secure context (tests/web/test_xr.py)
                  "--host-resolver-rules=MAP lan-cell.test 127.0.0.1"):
         options.add_argument(flag)

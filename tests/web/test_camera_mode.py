@@ -22,6 +22,10 @@ from viewer_helpers import wait_for
 
 pytestmark = pytest.mark.browser
 ROOT = Path(__file__).resolve().parents[2]
+# The tiles at the conftest's smaller window change height by a few pixels as their captions
+# change (seen at 960x600: 411 and 420 px): these tests compare a tile's pixels over time, at
+# the size the camera mode was laid out for.
+CAMERA_MODE_WINDOW_PX = (1280, 800)
 
 
 def tile_image(browser, camera: str) -> np.ndarray:
@@ -44,6 +48,7 @@ def assert_streams_change(browser, cameras: list[str]) -> None:
 
 
 def test_camera_mode_on_the_fake_twin(browser, screenshot):
+    browser.set_window_size(*CAMERA_MODE_WINDOW_PX)
     with FakeTwinThread() as twin:
         browser.get(f"http://127.0.0.1:{twin.port}/?mode=camera")
         wait_for(browser, "document.getElementById('conn').dataset.state === 'connected'")
@@ -109,6 +114,7 @@ def daemon(tmp_path):
 
 @pytest.mark.slow
 def test_camera_mode_on_the_real_daemon_shows_two_live_streams(browser, screenshot, daemon):
+    browser.set_window_size(*CAMERA_MODE_WINDOW_PX)
     browser.get(daemon["url"] + "?mode=camera")
     try:
         wait_for(browser, "document.getElementById('conn').dataset.state === 'connected'", 20)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 from twin_fake import FakeTwinThread
-from viewer_helpers import arm_pixels, wait_for
+from viewer_helpers import ARM_SHARE_MIN, arm_share, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -49,7 +49,7 @@ def test_viewer_connects_draws_and_stops(browser, screenshot):
         wait_for(browser, "document.getElementById('camera').naturalWidth === 640")
         time.sleep(0.5)
         before = screenshot("viewer-connected")
-        assert arm_pixels(before) > 2000, "the arm's orange is missing from the screenshot"
+        assert arm_share(before) > ARM_SHARE_MIN, "the arm's orange is missing from the screenshot"
 
         # STOP: the fake robot halts and the page shows the ack.
         assert not twin.app.stopped

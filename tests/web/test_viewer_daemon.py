@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from twin_fake import free_port
-from viewer_helpers import arm_pixels, wait_for
+from viewer_helpers import ARM_SHARE_MIN, arm_share, wait_for
 
 from tests.e2e.daemon import disengages_in, stopped_by
 
@@ -214,7 +214,7 @@ def test_viewer_on_the_real_daemon(browser, screenshot, daemon):
                                  f"daemon's log:\n" + "\n".join(teleop[-40:])) from None
         assert moved, "the mock robot did not follow the haptic input"
         time.sleep(0.3)
-        assert arm_pixels(screenshot("daemon-moving")) > 2000
+        assert arm_share(screenshot("daemon-moving")) > ARM_SHARE_MIN
 
         # STOP from the page: the daemon disengages and the arm halts, haptic input still flowing.
         sender.may_carry_on.clear()  # a stop of the test's own: the operator does not press again

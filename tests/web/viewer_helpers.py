@@ -21,13 +21,21 @@ def wait_for(driver, script: str, timeout_s: float = 15.0):
     raise AssertionError(f"timed out waiting for {script!r} (last value {value!r}); browser log: {logs}")
 
 
-def arm_pixels(png_path) -> int:
-    """Pixels of the arm's orange (0xff8c1a, shaded) in a screenshot."""
+# The headless browsers' window. SwiftShader draws every pixel on the CPU at the twin's 50 Hz:
+# at 1280x800 the viewer tests ran twice as long as at this size (tests/web/test_viewer.py: 34
+# against 15 s), and starved whatever ran beside them.
+WINDOW_PX = (960, 600)
+# The arm covers ~0.4 % of a screenshot of the viewer's default view; an undrawn arm, none.
+ARM_SHARE_MIN = 0.002
+
+
+def arm_share(png_path) -> float:
+    """The share of a screenshot's pixels in the arm's orange (0xff8c1a, shaded)."""
     import cv2
 
     image = cv2.imread(str(png_path))  # BGR
     b, g, r = (image[:, :, i].astype(int) for i in range(3))
-    return int(np.count_nonzero((r > 120) & (r - g > 40) & (g - b > 30) & (b < 110)))
+    return np.count_nonzero((r > 120) & (r - g > 40) & (g - b > 30) & (b < 110)) / (image.shape[0] * image.shape[1])
 
 
 IWER = Path(__file__).resolve().parent / "vendor" / "iwer.min.js"
