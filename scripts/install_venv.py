@@ -30,12 +30,17 @@ PIP_TO_UV = {"index-url": "--index-url", "extra-index-url": "--extra-index-url",
 
 
 def pip_settings(python: str) -> dict[str, list[str]]:
-    """pip's effective settings, as `pip config list` prints them (``scope.key='value'``)."""
+    """pip's effective settings, from its files and PIP_* variables."""
     try:
         listing = subprocess.run([python, "-m", "pip", "config", "list"], capture_output=True, text=True,
                                  check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return {}
+    return parse_pip_config(listing)
+
+
+def parse_pip_config(listing: str) -> dict[str, list[str]]:
+    """`pip config list`'s lines (``scope.key='value'``, ``:env:.key='value'``) as key -> values."""
     settings: dict[str, list[str]] = {}
     for line in listing.splitlines():
         name, sep, value = line.partition("=")
@@ -56,8 +61,13 @@ def uv_options(settings: dict[str, list[str]]) -> list[str]:
     return options
 
 
+def venv_of(python: str) -> Path:
+    """The venv a `VENV/bin/python` belongs to: not resolve(), the venv's python links out of it."""
+    return Path(python).absolute().parents[1]
+
+
 def install_with_uv(python: str, requirements: list[str]) -> bool:
-    venv = Path(python).absolute().parents[1]  # not resolve(): the venv's python links out of it
+    venv = venv_of(python)
     uv = venv / "bin" / "uv"
     if not uv.exists():
         fetched = subprocess.run([python, "-m", "pip", "install", "--quiet", UV])

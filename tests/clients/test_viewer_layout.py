@@ -22,11 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/twin_fake.
 
 from twin_fake import OBJECT, FakeTwinThread  # noqa: E402
 
-from tests.web.viewer_helpers import wait_for  # noqa: E402
+from tests.web.viewer_helpers import CHROMIUM, niced_chromium, wait_for  # noqa: E402
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 
-CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 SIZES = [(1400, 900), (1024, 700)]
@@ -97,7 +96,7 @@ def browser():
 
     profile = tempfile.mkdtemp(prefix="grasplook-chromium-")
     options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
+    options.binary_location = niced_chromium(Path(profile))
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  "--disable-dev-shm-usage", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",

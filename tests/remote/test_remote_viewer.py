@@ -23,7 +23,7 @@ from tests.net import netns
 from tests.net.impairment import PROFILES
 from tests.remote.cell import Cell
 from tests.remote.measure_gateway import CAMERAS
-from tests.web.viewer_helpers import ARM_SHARE_MIN, WINDOW_PX, arm_share, inject_iwer, wait_for
+from tests.web.viewer_helpers import ARM_SHARE_MIN, WINDOW_PX, arm_share, inject_iwer, niced_chromium, wait_for
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
@@ -40,7 +40,7 @@ def chromium():
 
     profile = tempfile.mkdtemp(prefix="grasplook-remote-chromium-")
     options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
+    options.binary_location = niced_chromium(Path(profile))
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage",
                  "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--window-size={},{}".format(*WINDOW_PX),

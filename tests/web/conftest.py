@@ -12,9 +12,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/twin_fake.py
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # viewer_helpers.py
 
-from viewer_helpers import WINDOW_PX  # noqa: E402  (found through the path above)
+from viewer_helpers import CHROMIUM, WINDOW_PX, niced_chromium  # noqa: E402  (found through the path above)
 
-CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 
@@ -28,7 +27,7 @@ def browser():
 
     profile = tempfile.mkdtemp(prefix="grasplook-chromium-")
     options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
+    options.binary_location = niced_chromium(Path(profile))
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  "--disable-dev-shm-usage",

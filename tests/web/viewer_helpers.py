@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -27,6 +29,25 @@ def wait_for(driver, script: str, timeout_s: float = 15.0):
 WINDOW_PX = (960, 600)
 # The arm covers ~0.4 % of a screenshot of the viewer's default view; an undrawn arm, none.
 ARM_SHARE_MIN = 0.002
+
+
+CHROMIUM = "/usr/bin/chromium"
+# The browsers run at this nice level (their GPU and renderer processes inherit it): SwiftShader
+# takes every core it can, and beside it (`make test`'s other worker) the in-process safety
+# tests' control loop went unscheduled for 50 ms. Nice only matters when the cores are wanted:
+# alone, the browser is as fast. As root, Chromium gives its UI and GPU threads nice -8 itself
+# (its "display" thread priority), above everything else here: it runs without CAP_SYS_NICE.
+CHROMIUM_NICE = 10
+
+
+def niced_chromium(directory: Path) -> str:
+    """A launcher for Chromium at CHROMIUM_NICE in *directory* (chromedriver's `binary_location`)."""
+    launcher = Path(directory) / "chromium-niced"
+    drop = "setpriv --bounding-set -sys_nice --inh-caps -sys_nice " \
+        if os.geteuid() == 0 and shutil.which("setpriv") else ""
+    launcher.write_text(f'#!/bin/sh\nexec {drop}nice -n {CHROMIUM_NICE} {CHROMIUM} "$@"\n')
+    launcher.chmod(0o755)
+    return str(launcher)
 
 
 def arm_share(png_path) -> float:
