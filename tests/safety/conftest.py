@@ -2,6 +2,7 @@
 
 import asyncio
 import contextlib
+import gc
 import json
 import time
 
@@ -92,15 +93,24 @@ async def running_harness(tmp_path, **env):
     # The mocks in the test's own loop: the tests reach into the mock robot to make faults.
     settings = load_settings(None, environ={**EPHEMERAL, "GRASPLOOK_RECORDING__DIRECTORY": str(tmp_path),
                                             "GRASPLOOK_MOCK__DEVICES_PROCESS": "false", **env})
+    # As `serve` does once it serves (realtime.settle_heap): what is alive now (pytest's heap, what
+    # earlier modules left) frozen out of the collector, so that a collection during the test walks
+    # only what the test made. Unfrozen, a full one held this loop long enough beside the other
+    # worker (make test) that the gripper missed its 1 s reply.
+    gc.collect()
+    gc.freeze()
     app = Application(settings, mock=True)
-    endpoints = await app.start()
-    h = Harness(app, endpoints)
     try:
-        await h.wait_ready()
-        yield h
+        endpoints = await app.start()
+        h = Harness(app, endpoints)
+        try:
+            await h.wait_ready()
+            yield h
+        finally:
+            h.haptic.close()
+            await app.shutdown()
     finally:
-        h.haptic.close()
-        await app.shutdown()
+        gc.unfreeze()
 
 
 @pytest.fixture

@@ -67,7 +67,9 @@ def test_demo_lists_labelled_instruments_within_10_s_and_keeps_them(browser, scr
             ran_s, frames, perception = window()
             if ran_s >= 10.0 and frames >= frames_in_10_s:
                 raise AssertionError(f"no instrument listed within 10 s of the daemon being ready ({ran_s:.1f} s "
-                                     f"run, {frames} perception frames, inference {perception['inference_ms']} ms)")
+                                     f"run, {frames} perception frames, inference {perception['inference_ms']} ms); "
+                                     f"perception: {perception}; the twin's objects: "
+                                     f"{browser.execute_script('return window.grasplookViewer.twin.state.objects')}")
             if time.monotonic() - ready_s > 60:
                 raise AssertionError(f"perception gave {frames} frames in {ran_s:.0f} s (of the {frames_in_10_s} "
                                      f"10 s at max_rate_hz give): {perception}")

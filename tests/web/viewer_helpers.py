@@ -32,16 +32,18 @@ ARM_SHARE_MIN = 0.002
 
 
 CHROMIUM = "/usr/bin/chromium"
-# The browsers run at this nice level (their GPU and renderer processes inherit it): SwiftShader
-# takes every core it can, and beside it (`make test`'s other worker) the in-process safety
-# tests' control loop went unscheduled for 50 ms. Nice only matters when the cores are wanted:
-# alone, the browser is as fast. As root, Chromium gives its UI and GPU threads nice -8 itself
-# (its "display" thread priority), above everything else here: it runs without CAP_SYS_NICE.
-CHROMIUM_NICE = 10
+# As root, Chromium gives its UI and GPU threads nice -8 itself (its "display" thread priority):
+# SwiftShader's drawing then came before everything else on the machine, and beside it (`make
+# test`'s other worker) the in-process safety tests' control loop went unscheduled for 50 ms.
+# The browsers run without CAP_SYS_NICE, at the nice level below (inherited by their GPU and
+# renderer processes). At 10 rather than 0 the browser tests beside the other worker took 425 s
+# against ~150 s: they wait for frames, so the browser keeps an equal share.
+CHROMIUM_NICE = 0
 
 
 def niced_chromium(directory: Path) -> str:
-    """A launcher for Chromium at CHROMIUM_NICE in *directory* (chromedriver's `binary_location`)."""
+    """A launcher for Chromium at CHROMIUM_NICE, unable to raise it, in *directory* (chromedriver's
+    `binary_location`)."""
     launcher = Path(directory) / "chromium-niced"
     drop = "setpriv --bounding-set -sys_nice --inh-caps -sys_nice " \
         if os.geteuid() == 0 and shutil.which("setpriv") else ""
