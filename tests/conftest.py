@@ -6,8 +6,9 @@ idle-class child beside them gets no CPU at all. tests/test_realtime.py checks t
 itself. Daemons the tests spawn inherit this through their environment.
 
 Leaks fail the suite where they happen, not minutes later as a slow machine: once a test
-module's fixtures are torn down, a changed child class (an in-process daemon that did not put
-it back: every later perception child would run SCHED_IDLE and starve beside CPU hogs), child
+module's fixtures are torn down, a test thread left under SCHED_FIFO, a changed child class (an
+in-process daemon that did not put it back: every later perception child would run SCHED_IDLE
+and starve beside CPU hogs), child
 processes or threads still alive fail that module's last test, and are undone or ended so the
 rest of the run does not pay for them.
 
@@ -42,6 +43,12 @@ def pytest_runtest_teardown(item, nextitem):
         problems.append(f"{CHILD_CLASS_ENV} is {os.environ.get(CHILD_CLASS_ENV)!r} after the test (was 'normal'): "
                         "something set the child class and did not put it back")
         os.environ[CHILD_CLASS_ENV] = "normal"
+    if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
+        # an in-process daemon (tests/safety/conftest.py) raised this thread to SCHED_FIFO and did
+        # not put it back: every later test here would run real-time
+        problems.append(f"the test thread's scheduling policy is {os.sched_getscheduler(0)} after the test "
+                        "(was SCHED_OTHER): something raised it and did not put it back")
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     problems.extend(_LEAKS.check_and_end())
     if problems:
         pytest.fail("left behind: " + "; ".join(problems), pytrace=False)

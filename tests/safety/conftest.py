@@ -9,6 +9,7 @@ import time
 import pytest
 from websockets.asyncio.client import connect
 
+from grasplook import realtime
 from grasplook.config import load_settings
 from grasplook.daemon.app import Application
 from tests.e2e.daemon import EPHEMERAL, HapticSender
@@ -99,6 +100,12 @@ async def running_harness(tmp_path, **env):
     # worker (make test) that the gripper missed its 1 s reply.
     gc.collect()
     gc.freeze()
+    # And this loop's thread (the control loop, the mocks and the test's sender) under the
+    # daemon's SCHED_FIFO priority, as `serve` runs its control thread (realtime.serving; reset
+    # on fork: no thread or process started here inherits it; refused without rtprio, logged):
+    # at normal priority, beside the other worker of `make test` and its browser, it went
+    # unscheduled for 40-50 ms and missed RTDE packages for 0.5 s.
+    scheduling = realtime.raise_priority(settings.daemon.realtime_priority)
     app = Application(settings, mock=True)
     try:
         endpoints = await app.start()
@@ -110,6 +117,7 @@ async def running_harness(tmp_path, **env):
             h.haptic.close()
             await app.shutdown()
     finally:
+        realtime.restore(scheduling)
         gc.unfreeze()
 
 

@@ -167,7 +167,12 @@ async def test_toward_a_singularity_joint_speeds_stay_within_the_limit(tmp_path,
         assert max(measured[i] / limits[i] for i in range(6)) > 0.3  # it did move, fast
         assert h.app.control.engaged, h.app.control.hold_reason
         assert h.app.control.outcome.limit == "singularity"
-        state = await twin_state(h.endpoints.twin_url, lambda m: m["teleop"]["engaged"])
+        # the hand stays where the stroke ended while the twin is read (not gone: stale in 1 s)
+        hold = asyncio.create_task(send_packets(h.haptic, lambda u: across, 5.0, rate_hz))
+        try:
+            state = await twin_state(h.endpoints.twin_url, lambda m: m["teleop"]["engaged"])
+        finally:
+            hold.cancel()
         assert state["teleop"]["following"] is False and state["teleop"]["limit"] == "singularity"
         assert state["teleop"]["following_error_m"] > 0.05
         assert_steps_within_limits(h.app, log.since(t0_s))
