@@ -12,9 +12,9 @@ import time
 
 import pytest
 
-from grasplook.daemon.stalls import StallMonitor
 from tests.net import netns
 from tests.net.impairment import PROFILES
+from tests.net.unstalled import Unstalled
 
 pytestmark = pytest.mark.skipif(netns.available() is not None, reason=str(netns.available()))
 # `make test` measures lan and continental; `make test-wan` every profile (as tests/remote)
@@ -100,29 +100,6 @@ def stream(sock, address, count, rate_hz=500.0, drain_s=1.0):
         receive()
         time.sleep(0.001)
     return rtts
-
-
-class Unstalled:
-    """Whether the host froze this process (and the stage's, `make test-stalls`) while a figure
-    was measured: a frozen sender or stage holds packets past any profile, so then the test is
-    skipped, not judged. `since_now()` marks the measurement's start, `or_skip()` after the block."""
-
-    def __enter__(self) -> "Unstalled":
-        self.monitor = StallMonitor()
-        self.monitor.start()
-        self.since_s = time.monotonic()
-        return self
-
-    def since_now(self) -> None:
-        self.since_s = time.monotonic()
-
-    def __exit__(self, *exc) -> None:
-        self.stall = self.monitor.stall_between(self.since_s, time.monotonic())
-        self.monitor.stop()
-
-    def or_skip(self) -> None:
-        if self.stall is not None:
-            pytest.skip(f"a host stall of {self.stall.duration_s * 1e3:.0f} ms during the measurement")
 
 
 @pytest.mark.parametrize("name", ["lan", "metro", "continental", "poor"])

@@ -13,6 +13,7 @@ import pytest
 
 from tests.net.impairment import PROFILES, Profile, from_rtt
 from tests.net.udp_relay import UdpRelay
+from tests.net.unstalled import Unstalled
 
 REQUEST = struct.Struct("!Id44x")  # sequence, send time: 52 bytes like a GLH1 packet
 REPLY = struct.Struct("!Id32x")  # 44 bytes like a GLF1 reply
@@ -91,9 +92,10 @@ def binomial_bounds(p, n, sigmas=4.5):
 def test_round_trip_through_the_relay_measures_as_the_profile(name):
     p = PROFILES[name]
     count = 1500
-    with EchoServer() as server, UdpRelay(server.address, p, seed=4) as relay:
+    with EchoServer() as server, UdpRelay(server.address, p, seed=4) as relay, Unstalled() as unstalled:
         rtts = stream(relay.address, count=count)
         up, down = relay.upstream.snapshot(), relay.downstream.snapshot()
+    unstalled.or_skip()  # a frozen sender or relay (make test-stalls) holds packets past any profile
     rtt = list(rtts.values())
     assert statistics.fmean(rtt) == pytest.approx(p.rtt_s, abs=0.1 * p.rtt_s), "mean round trip"
     assert statistics.pstdev(rtt) == pytest.approx(p.rtt_jitter_s, rel=0.35), "round-trip spread"
@@ -131,7 +133,8 @@ def test_reordering_jitter_reorders_over_the_relay():
 
 
 def test_each_client_gets_its_own_replies_and_its_own_source():
-    with EchoServer() as server, UdpRelay(server.address, PROFILES["metro"].without_rate()) as relay:
+    with EchoServer() as server, UdpRelay(server.address, PROFILES["metro"].without_rate()) as relay, \
+            Unstalled() as unstalled:
         results = []
         threads = [threading.Thread(target=lambda: results.append(stream(relay.address, count=100, rate_hz=200.0)))
                    for _ in range(3)]
@@ -141,6 +144,7 @@ def test_each_client_gets_its_own_replies_and_its_own_source():
             t.join(10)
         assert relay.clients == 3
     assert len(server.sources) == 3
+    unstalled.or_skip()  # the round trips and the replies in time are figures a frozen host breaks
     assert all(90 <= len(r) <= 100 for r in results)  # each got (nearly) all of its own replies
     assert all(0.009 < statistics.fmean(r.values()) < 0.015 for r in results)
 

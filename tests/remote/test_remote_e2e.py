@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from tests.e2e.daemon import stopped_by
 from tests.remote import scenario, turn
 from tests.remote.cell import Cell
 from tests.remote.client import RemoteOperator, post
@@ -144,8 +145,14 @@ async def test_one_remote_driver_at_a_time(cell):
     try:
         await scenario.hold(first, (0.0, 0.0, 0.0), 0.3, buttons=0)
         dropped_before = cell.health()["haptic"]["dropped"].get("source_change", 0)
-        await asyncio.gather(scenario.hold(first, (0.0, 0.0, 0.0), 1.0), scenario.hold(second, (0.0, 0.0, 0.0), 1.0))
-        assert observer.last.engaged and first.replies[-1].flags & 1
+        for _ in range(3):
+            await asyncio.gather(scenario.hold(first, (0.0, 0.0, 0.0), 1.0),
+                                 scenario.hold(second, (0.0, 0.0, 0.0), 1.0))
+            if observer.last.engaged or not stopped_by(cell.daemon.log(), ("host_stall", "haptic_stale")):
+                break
+            # a stall of this machine (make test-stalls) disengaged the first: it lets go and presses again
+            await scenario.hold(first, (0.0, 0.0, 0.0), 0.3, buttons=0)
+        assert observer.last.engaged and first.replies[-1].flags & 1, cell.daemon.disengages()
         # the second's packets are the daemon's source_change drops: no reply, no say over the arm
         assert not second.replies
         dropped = cell.health()["haptic"]["dropped"].get("source_change", 0) - dropped_before
