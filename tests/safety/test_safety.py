@@ -52,9 +52,13 @@ async def test_stale_input_holds_disengages_and_needs_reengage(harness):
     await harness.wait_for(lambda: max(abs(v) for v in harness.mock_robot.history()[-1].qd_rad_s) < 1e-9, 1.0,
                            "the arm at rest")
     q_held = harness.q()
-    await harness.haptic.play(lambda u: (-0.03 * u, 0.0, 0.0), 0.3)  # button still held: no motion
+    # the button still held: no motion. This test stopped the input itself, so the operator does
+    # not carry on even where a stall named the disengage host_stall (they would press again)
+    harness.haptic.hand.may_carry_on = False
+    await harness.haptic.play(lambda u: (-0.03 * u, 0.0, 0.0), 0.3)
     await asyncio.sleep(0.1)
     assert moved(harness.q(), q_held) < 1e-6
+    harness.haptic.hand.may_carry_on = True
     await harness.release()  # release, press again: follows (through a host stall meanwhile)
     await harness.play_engaged(lambda u: (-0.02 * u, 0.0, 0.0), 0.4)
     assert harness.app.control.engaged

@@ -11,6 +11,7 @@ from grasplook.twin.client import TwinClient
 from grasplook.twin.pacing import VideoPacer
 from grasplook.video.errors import FrameHeaderError
 from grasplook.video.header import FrameAssembler, FrameHeader, encode_frame, is_frame_part, split_frame
+from tests.net.unstalled import Unstalled
 from tests.twin.rate_relay import RateRelay
 from tests.twin.test_server_compact import MovingScene, make_server
 
@@ -82,12 +83,13 @@ async def test_on_a_2_mbit_link_with_two_cameras_the_twin_keeps_its_rate_and_age
 
     video = asyncio.create_task(cameras())
     try:
-        with RateRelay(("127.0.0.1", server.port), rate_bytes_s) as relay:
+        with RateRelay(("127.0.0.1", server.port), rate_bytes_s) as relay, Unstalled() as unstalled:
             async with TwinClient(f"ws://127.0.0.1:{relay.port}/twin", encoding="msgpack") as twin:
                 for camera in server.camera_ids:
                     assert (await twin.camera(True, camera=camera))["type"] == "ack"
                 await asyncio.sleep(1.0)  # the pacer learns the link
                 twin.drain_states()
+                unstalled.since_now()
                 ages, t0, frames, dropped = [], time.monotonic(), 0, twin.dropped_states
                 while time.monotonic() - t0 < 4.0:
                     state = await twin.next_state(timeout_s=2.0)
@@ -99,6 +101,7 @@ async def test_on_a_2_mbit_link_with_two_cameras_the_twin_keeps_its_rate_and_age
         rate_hz, p50, p99 = len(ages) / elapsed, statistics.median(ages), _percentile(ages, 99)
         fps = frames / elapsed
         print(f"2 Mbit/s: twin {rate_hz:.1f}/s age p50 {p50 * 1e3:.1f} ms p99 {p99 * 1e3:.1f} ms; video {fps:.1f} fps")
+        unstalled.or_skip()  # one process: a host stall froze server and client, the figures are its
         assert rate_hz > 47 and twin.dropped_states - dropped <= 2, (rate_hz, twin.dropped_states)
         assert p99 <= 0.040, (p50, p99)
         assert 1.0 < fps < 30.0  # the video took what was left (it offers 30 fps, the link takes about 8)
