@@ -98,8 +98,7 @@ async def running_harness(tmp_path, **env):
     # earlier modules left) frozen out of the collector, so that a collection during the test walks
     # only what the test made. Unfrozen, a full one held this loop long enough beside the other
     # worker (make test) that the gripper missed its 1 s reply.
-    gc.collect()
-    gc.freeze()
+    realtime.settle_heap()
     # And this loop's thread (the control loop, the mocks and the test's sender) under the
     # daemon's SCHED_FIFO priority, as `serve` runs its control thread (realtime.serving; reset
     # on fork: no thread or process started here inherits it; refused without rtprio, logged):
