@@ -6,6 +6,7 @@ import json
 import pytest
 from websockets.asyncio.client import connect
 
+from grasplook.io.ur.servo_program import ProgramState
 from tests.safety.conftest import twin_state
 
 pytestmark = pytest.mark.slow
@@ -40,9 +41,11 @@ async def test_dead_man_release_stops_following(harness):
 
 async def test_stale_input_holds_disengages_and_needs_reengage(harness):
     await harness.release()
+    # counted before the play: a stall the monitor counts during its last packets can still be
+    # the one that names the stale verdict after them (its span overlaps the silence)
+    stalls = harness.app.stalls.count
     await harness.play_engaged(lambda u: (-0.02 * u, 0.0, -0.01 * u), 0.6)
     assert harness.app.control.engaged, harness.app.control.last_disengage
-    stalls = harness.app.stalls.count  # (the daemon runs in this loop: nothing happened in between)
     await asyncio.sleep(0.25)  # > stale_s without packets
     assert not harness.app.control.engaged
     # the sender stopped: its input went stale — unless a host stall froze us both meanwhile
@@ -99,6 +102,10 @@ async def test_link_stall_watchdog_halts_the_arm(harness):
     await asyncio.sleep(0.5)
     await harness.engaged_again()
     harness.haptic.hand.may_carry_on = False  # the disengage below is this test's own: no carrying on after it
+    # the watchdog reports only from servoing: just after a re-engage (a host stall on the way
+    # here halted the program) the program may not have taken the servo mode yet
+    await harness.wait_for(lambda: harness.app.robot.state.program_state == ProgramState.SERVO, 1.0,
+                           "the program servoing")
     # a host stall may already have tripped the watchdog on the way here: wait for a new report
     lost = "grasplook: heartbeat lost, stopping the arm"
     reports = harness.mock_robot.arm.log.count(lost)

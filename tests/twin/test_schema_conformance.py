@@ -13,7 +13,7 @@ from websockets.exceptions import ConnectionClosedOK
 
 from grasplook.trials.synthetic import write_session
 from grasplook.twin.replay import ReplayServer
-from tests.e2e.daemon import start_daemon
+from tests.e2e.daemon import engage_events_in, start_daemon
 from tests.twin.schema_check import assert_valid, schema_errors
 
 COMMANDS = [
@@ -73,13 +73,16 @@ async def test_live_server_and_its_replay_validate(tmp_path):
                 for message in COMMANDS:
                     await ws.send(json.dumps(message))
                 haptic = daemon.operator()
-                # A host stall can cut a 0.6 s press short before a state shows it: press again then
-                # (bounded), as the operator would; any other disengage ends the tries.
+                # A host stall can cut a 0.6 s press short before a state shows it, or trip the
+                # program's watchdog so that the whole press falls in its re-arming: press again
+                # then (bounded), as the operator would; a try with no stall ends the tries.
                 for _ in range(6):
+                    stalled_s = daemon.host_stall_s()
                     await haptic.release()  # the daemon engages on a press after a release it has seen
                     await haptic.play(lambda u: (0.0, 0.0, -0.02 * u), 0.6)
                     await asyncio.sleep(0.1)  # the states of the press, at 50 Hz, reach the reader
-                    if engaged_in_trial.is_set() or daemon.disengages()[-1:] != ["host_stall"]:
+                    if engaged_in_trial.is_set() or (daemon.disengages()[-1:] != ["host_stall"]
+                                                     and daemon.host_stall_s() == stalled_s):
                         break
                 haptic.close()
                 await ws.send(json.dumps({"type": "command", "id": 6, "command": "trial_stop"}))
@@ -92,7 +95,9 @@ async def test_live_server_and_its_replay_validate(tmp_path):
             daemon.process.kill()
     assert_valid(live)
     assert {m["type"] for m in live} == {"hello", "state", "ack", "error", "pong"}
-    assert any(m["type"] == "state" and m["teleop"]["engaged"] and m["trial"]["running"] for m in live)
+    assert engaged_in_trial.is_set(), (
+        f"no state engaged in the trial; replies {[m for m in live if m['type'] != 'state']}, "
+        f"engages {engage_events_in(daemon.log())}, last teleop {[m for m in live if m['type'] == 'state'][-1]['teleop']}")
 
     (session,) = (tmp_path / "sessions").iterdir()
     replayed = await replay_messages(session, speed=50.0)
