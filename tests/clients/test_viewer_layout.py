@@ -22,11 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/twin_fake.
 
 from twin_fake import OBJECT, FakeTwinThread  # noqa: E402
 
-from tests.web.viewer_helpers import CHROMIUM, niced_chromium, wait_for  # noqa: E402
+from tests.web.viewer_helpers import CHROMEDRIVER, CHROMIUM, chromium_driver, wait_for  # noqa: E402
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 
-CHROMEDRIVER = "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 SIZES = [(1400, 900), (1024, 700)]
 # Instruments around the arm as the mock scene places them, two left of it as the camera looks.
@@ -91,18 +90,9 @@ grid.hidden = false;
 def browser():
     if not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()):
         pytest.skip(f"needs {CHROMIUM} and {CHROMEDRIVER}: make system-deps (apt-get install chromium chromium-driver)")
-    webdriver = pytest.importorskip("selenium.webdriver", reason="needs selenium (pip install -e .[test])")
-    from selenium.webdriver.chrome.service import Service
-
+    pytest.importorskip("selenium.webdriver", reason="needs selenium (pip install -e .[test])")
     profile = tempfile.mkdtemp(prefix="grasplook-chromium-")
-    options = webdriver.ChromeOptions()
-    options.binary_location = niced_chromium(Path(profile))
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--disable-dev-shm-usage", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                 f"--user-data-dir={profile}"):
-        options.add_argument(flag)
-    driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
+    driver = chromium_driver(Path(profile), window_px=None)
     driver.set_page_load_timeout(30)
     try:
         yield driver

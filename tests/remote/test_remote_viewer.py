@@ -23,9 +23,16 @@ from tests.net import netns
 from tests.net.impairment import PROFILES
 from tests.remote.cell import Cell
 from tests.remote.measure_gateway import CAMERAS
-from tests.web.viewer_helpers import ARM_SHARE_MIN, WINDOW_PX, arm_share, inject_iwer, niced_chromium, wait_for
+from tests.web.viewer_helpers import (
+    ARM_SHARE_MIN,
+    CHROMEDRIVER,
+    CHROMIUM,
+    arm_share,
+    chromium_driver,
+    inject_iwer,
+    wait_for,
+)
 
-CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.timeout(150),
               pytest.mark.skipif("WAN_PROFILES" not in os.environ, reason="`make test-wan` runs it (WAN_PROFILES)"),
@@ -35,22 +42,12 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.timeout(150),
 
 
 def chromium():
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
     profile = tempfile.mkdtemp(prefix="grasplook-remote-chromium-")
-    options = webdriver.ChromeOptions()
-    options.binary_location = niced_chromium(Path(profile))
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage",
-                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--window-size={},{}".format(*WINDOW_PX),
-                 f"--user-data-dir={profile}",
-                 "--ignore-certificate-errors",  # the cell's self-signed certificate
-                 # host candidates as addresses, not mDNS names (aiortc cannot resolve .local)
-                 "--disable-features=WebRtcHideLocalIpsWithMdns"):
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    return webdriver.Chrome(options=options, service=Service(CHROMEDRIVER)), profile
+    driver = chromium_driver(Path(profile),
+                             "--ignore-certificate-errors",  # the cell's self-signed certificate
+                             # host candidates as addresses, not mDNS names (aiortc cannot resolve .local)
+                             "--disable-features=WebRtcHideLocalIpsWithMdns")
+    return driver, profile
 
 
 def open_page(tmp_path, tag: str, query: str, steps) -> tuple[dict, str]:

@@ -95,9 +95,10 @@ async def test_live_server_and_its_replay_validate(tmp_path):
             daemon.process.kill()
     assert_valid(live)
     assert {m["type"] for m in live} == {"hello", "state", "ack", "error", "pong"}
+    states = [m for m in live if m["type"] == "state"]
     assert engaged_in_trial.is_set(), (
         f"no state engaged in the trial; replies {[m for m in live if m['type'] != 'state']}, "
-        f"engages {engage_events_in(daemon.log())}, last teleop {[m for m in live if m['type'] == 'state'][-1]['teleop']}")
+        f"engages {engage_events_in(daemon.log())}, last teleop {states[-1]['teleop']}")
 
     (session,) = (tmp_path / "sessions").iterdir()
     replayed = await replay_messages(session, speed=50.0)

@@ -12,9 +12,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/twin_fake.py
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # viewer_helpers.py
 
-from viewer_helpers import CHROMIUM, WINDOW_PX, niced_chromium  # noqa: E402  (found through the path above)
+from viewer_helpers import CHROMEDRIVER, CHROMIUM, chromium_driver  # noqa: E402  (found through the path above)
 
-CHROMEDRIVER = "/usr/bin/chromedriver"
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 
 
@@ -22,23 +21,10 @@ SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 def browser():
     if not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()):
         pytest.skip(f"needs {CHROMIUM} and {CHROMEDRIVER}: apt-get install -y chromium chromium-driver")
-    webdriver = pytest.importorskip("selenium.webdriver", reason="needs selenium (pip install -e .[test])")
-    from selenium.webdriver.chrome.service import Service
-
+    pytest.importorskip("selenium.webdriver", reason="needs selenium (pip install -e .[test])")
     profile = tempfile.mkdtemp(prefix="grasplook-chromium-")
-    options = webdriver.ChromeOptions()
-    options.binary_location = niced_chromium(Path(profile))
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--disable-dev-shm-usage",
-                 # WebGL on the CPU (SwiftShader): Chromium no longer falls back to it silently.
-                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                 "--window-size={},{}".format(*WINDOW_PX), f"--user-data-dir={profile}",
-                 # a LAN-style name for the daemon on loopback: not a secure context (tests/web/test_xr.py)
-                 "--host-resolver-rules=MAP lan-cell.test 127.0.0.1"):
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
+    # a LAN-style name for the daemon on loopback: not a secure context (tests/web/test_xr.py)
+    driver = chromium_driver(Path(profile), "--host-resolver-rules=MAP lan-cell.test 127.0.0.1")
     driver.set_page_load_timeout(30)
     try:
         yield driver

@@ -32,6 +32,7 @@ ARM_SHARE_MIN = 0.002
 
 
 CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
 # As root, Chromium gives its UI and GPU threads nice -8 itself (its "display" thread priority):
 # SwiftShader's drawing then came before everything else on the machine, and beside it (`make
 # test`'s other worker) the in-process safety tests' control loop went unscheduled for 50 ms.
@@ -50,6 +51,29 @@ def niced_chromium(directory: Path) -> str:
     launcher.write_text(f'#!/bin/sh\nexec {drop}nice -n {CHROMIUM_NICE} {CHROMIUM} "$@"\n')
     launcher.chmod(0o755)
     return str(launcher)
+
+
+# Every test browser's flags: headless, nothing fetched from outside, WebGL on the CPU
+# (SwiftShader: Chromium no longer falls back to it silently).
+CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  "--disable-dev-shm-usage", "--enable-unsafe-swiftshader", "--use-angle=swiftshader")
+
+
+def chromium_driver(profile: Path, *flags: str, window_px: tuple[int, int] | None = WINDOW_PX):
+    """A chromedriver session on Chromium (niced_chromium) with its profile in *profile*, the
+    browser's console log kept (``wait_for`` reports it), CHROMIUM_FLAGS and *flags*; the window
+    *window_px*, or Chromium's default where None."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = niced_chromium(Path(profile))
+    window = () if window_px is None else ("--window-size={},{}".format(*window_px),)
+    for flag in (*CHROMIUM_FLAGS, *window, f"--user-data-dir={profile}", *flags):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    return webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
 
 
 def arm_share(png_path) -> float:
