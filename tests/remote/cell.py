@@ -80,6 +80,10 @@ class Cell:
         with urllib.request.urlopen(self.daemon.endpoints["health_url"], timeout=10, context=context) as response:
             return json.loads(response.read())
 
+    def host_stall_ms(self) -> float:
+        """Time the daemon has spent in host stalls so far (/health), ms."""
+        return self.health()["host_stalls"]["total_ms"]
+
     def gateway_text(self) -> str:
         return self.gateway_log.read_text(errors="replace")
 

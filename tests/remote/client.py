@@ -7,6 +7,10 @@
     await operator.command({...})             # on `command`, the daemon's reply
     await operator.close()                    # DELETE, then the peer connection
 
+The dead-man is worked by an `OperatorHand` (grasplook/mocks/haptic/operator.py, where the rules
+are stated), as the other tests' senders work it: it never lets go of a press by itself unless a
+test gives it ``carry_on`` (``operator.hand.carry_on = ...; operator.hand.may_carry_on = True``).
+
 The channels are opened as docs/protocol.md says a client opens them: `haptic` and `twin`
 unordered with no retransmissions, `command` reliable and ordered.
 """
@@ -26,6 +30,7 @@ from dataclasses import dataclass, field
 from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
 from aiortc.rtcconfiguration import RTCIceTransportPolicy
 
+from grasplook.mocks.haptic.operator import OperatorHand
 from grasplook.twin import compact
 from grasplook.video.header import FrameAssembler
 from tests.net import netns
@@ -89,6 +94,7 @@ class RemoteOperator:
     location: str | None = None
     seq: int = 0
     re_engages: int = 0  # presses again after a disengage on the way (tests/remote/scenario.py)
+    hand: OperatorHand = field(default_factory=lambda: _hand_that_holds())
     hold_m: tuple = (0.0, 0.0, 0.0)  # where the script holds the handle
     sent: dict = field(default_factory=dict)  # seq -> monotonic send time
     _ids = itertools.count(1)
@@ -147,6 +153,7 @@ class RemoteOperator:
         magic, seq, fx, fy, fz, _grip, flags = GLF1.unpack(message)
         assert magic == b"GLF1"
         self.replies.append(Reply(seq, (fx, fy, fz), flags, time.monotonic()))
+        self.hand.reply(seq, bool(flags & ENGAGE))
 
     def _on_twin(self, message) -> None:
         received_s = time.monotonic()
@@ -169,16 +176,20 @@ class RemoteOperator:
 
     def send_haptic(self, position_m=(0.0, 0.0, 0.0), buttons: int = ENGAGE, gripper: float = 0.0) -> None:
         self.seq += 1
-        self.sent[self.seq] = time.monotonic()
-        x, y, z = position_m
-        self.channels["haptic"].send(GLH1.pack(b"GLH1", self.seq, time.monotonic(), x, y, z, gripper, buttons))
+        now = time.monotonic()
+        self.sent[self.seq] = now
+        raw = (float(position_m[0]), float(position_m[1]), float(position_m[2]))
+        self.hand.remember(self.seq, now, raw)
+        x, y, z = self.hand.position(raw, now)
+        self.channels["haptic"].send(GLH1.pack(b"GLH1", self.seq, now, x, y, z, gripper, buttons))
 
     async def play(self, path, duration_s: float, rate_hz: float = 200.0, buttons: int = ENGAGE) -> None:
-        """path(u) for u in [0, 1] over duration_s (a bounded count of packets)."""
+        """path(u) for u in [0, 1] over duration_s (a bounded count of packets), the button as the
+        hand works it for the script's *buttons*."""
         n = max(1, int(duration_s * rate_hz))
         start = time.monotonic()
         for k in range(n + 1):
-            self.send_haptic(path(k / n), buttons)
+            self.send_haptic(path(k / n), self.hand.buttons(buttons, time.monotonic()))
             delay = start + (k + 1) / rate_hz - time.monotonic()
             if delay > 0:
                 await asyncio.sleep(delay)
@@ -202,3 +213,10 @@ class RemoteOperator:
             self.location = None
         if self.pc is not None:
             await self.pc.close()
+
+
+def _hand_that_holds() -> OperatorHand:
+    """A hand that never carries on by itself (the scripts in tests/remote/scenario.py press again)."""
+    hand = OperatorHand(carry_on=lambda: False)
+    hand.may_carry_on = False
+    return hand

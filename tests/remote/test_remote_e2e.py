@@ -69,7 +69,7 @@ async def test_remote_operator_drives_follows_releases_and_stops_on_a_silent_lin
         assert error < scenario.FOLLOW_M, f"the tool is {error * 1e3:.1f} mm from handle x scale"
         # every accepted packet answered on the same channel, engaged and following
         assert len(op.replies) > 0.9 * op.seq
-        assert op.replies[-1].flags & 1 and op.replies[-1].seq in op.sent
+        assert op.replies[-1].flags & 1 and op.replies[-1].seq in op.sent, (op.re_engages, cell.daemon.disengages())
         # twin states over `twin`, each with the link's figures
         assert len(op.states) > 100
         link = op.state["link"]
@@ -85,7 +85,7 @@ async def test_remote_operator_drives_follows_releases_and_stops_on_a_silent_lin
         assert off.t_s - outcome["cut_s"] <= scenario.STALE_S + scenario.STATE_PERIOD_S + scenario.CONTROL_TICK_S + 0.02
         assert outcome["moved_after_m"] < 0.001
         assert not outcome["resumed"], "the arm resumed without a release and a press"
-        assert await scenario.release_and_press(op, observer, op.hold_m)
+        assert await scenario.release_and_press(op, observer, op.hold_m, stall_ms=cell.host_stall_ms)
         released = await scenario.release(op, observer, op.hold_m)
         assert released is not None and released < 0.2
     finally:
@@ -113,11 +113,13 @@ async def test_a_reconnect_resumes_nothing_without_a_release_and_a_press(cell):
     observer = cell.observer
     await scenario.wait_ready(observer)
     first = RemoteOperator(cell.whip_url, cell.token, cell.cafile)
+    carry_on_after_a_stall(first, cell)
     await first.connect()
     try:
         await scenario.hold(first, (0.0, 0.0, 0.0), 0.3, buttons=0)
         await scenario.hold(first, (0.0, 0.0, 0.0), 0.5)
-        assert observer.last.engaged
+        assert await scenario.hold_until(first, observer, (0.0, 0.0, 0.0), lambda s: s.engaged, 2.0), \
+            cell.daemon.disengages()
     finally:
         closed_s = time.monotonic()
         await first.close()  # the link goes with the button held
@@ -129,7 +131,7 @@ async def test_a_reconnect_resumes_nothing_without_a_release_and_a_press(cell):
         off = next((i for i, s in enumerate(since) if not s.engaged), None)
         assert off is not None, "the arm stayed engaged after its link closed"
         assert not any(s.engaged for s in since[off:]), "resumed on a new connection without a release and a press"
-        assert await scenario.release_and_press(second, observer, (0.0, 0.0, 0.0))
+        assert await scenario.release_and_press(second, observer, (0.0, 0.0, 0.0), stall_ms=cell.host_stall_ms)
         await scenario.release(second, observer, (0.0, 0.0, 0.0))
     finally:
         await second.close()
@@ -140,26 +142,42 @@ async def test_one_remote_driver_at_a_time(cell):
     await scenario.wait_ready(observer)
     first = RemoteOperator(cell.whip_url, cell.token, cell.cafile)
     second = RemoteOperator(cell.whip_url, cell.token, cell.cafile)
+    carry_on_after_a_stall(first, cell)
     await first.connect()
     await second.connect()
     try:
-        await scenario.hold(first, (0.0, 0.0, 0.0), 0.3, buttons=0)
-        dropped_before = cell.health()["haptic"]["dropped"].get("source_change", 0)
-        for _ in range(3):
+        # A host stall (make test-stalls) freezes both operators and the cell alike: after it the
+        # first's input is stale by the cell's clock and the seat goes to whichever packet the
+        # daemon reads first. So a try that fails where a stall touched it is tried again: both
+        # fall silent until the seat is free, and the first takes it again (bounded).
+        for _ in range(5):
+            stalled_ms = cell.host_stall_ms()
+            await asyncio.sleep(scenario.STALE_S + 0.1)  # both silent: the seat is free
+            await scenario.hold(first, (0.0, 0.0, 0.0), 0.3, buttons=0)  # the first takes it, released
+            replies_before, seq_before = len(second.replies), second.seq
+            dropped_before = cell.health()["haptic"]["dropped"].get("source_change", 0)
             await asyncio.gather(scenario.hold(first, (0.0, 0.0, 0.0), 1.0),
                                  scenario.hold(second, (0.0, 0.0, 0.0), 1.0))
-            if observer.last.engaged or not stopped_by(cell.daemon.log(), ("host_stall", "haptic_stale")):
+            # the second's packets are the daemon's source_change drops: no reply, no say over the arm
+            dropped = cell.health()["haptic"]["dropped"].get("source_change", 0) - dropped_before
+            held = bool(observer.last.engaged and first.replies[-1].flags & 1)
+            refused = len(second.replies) == replies_before and dropped >= 0.9 * (second.seq - seq_before)
+            if (held and refused) or cell.host_stall_ms() == stalled_ms:
                 break
-            # a stall of this machine (make test-stalls) disengaged the first: it lets go and presses again
-            await scenario.hold(first, (0.0, 0.0, 0.0), 0.3, buttons=0)
-        assert observer.last.engaged and first.replies[-1].flags & 1, cell.daemon.disengages()
-        # the second's packets are the daemon's source_change drops: no reply, no say over the arm
-        assert not second.replies
-        dropped = cell.health()["haptic"]["dropped"].get("source_change", 0) - dropped_before
-        assert dropped >= 0.9 * second.seq
+        else:
+            pytest.skip("a host stall touched every try")
+        assert held, cell.daemon.disengages()
+        assert refused, (len(second.replies) - replies_before, dropped, second.seq - seq_before)
     finally:
         await first.close()
         await second.close()
+
+
+def carry_on_after_a_stall(op: RemoteOperator, cell) -> None:
+    """The operator's hand lets go and presses again after a disengage a host stall caused (the
+    daemon's log names it), as the other tests' operators do (tests/e2e/daemon.py)."""
+    op.hand.carry_on = lambda: stopped_by(cell.daemon.log(), ("host_stall",))
+    op.hand.may_carry_on = True
 
 
 def test_a_viewer_reads_the_twin_and_cannot_drive(cell, tmp_path):

@@ -26,6 +26,7 @@ async def test_unengaged_input_never_moves_the_robot(harness):
 
 async def test_dead_man_release_stops_following(harness):
     q0 = harness.q()
+    stalls = harness.app.stalls.count
     await harness.engage_and_move()
     assert moved(harness.q(), q0) > 0.01  # it followed
     await harness.haptic.play(lambda u: (-0.02 - 0.02 * u, 0.0, -0.01), 0.3, buttons=0)  # released, handle moves on
@@ -36,7 +37,11 @@ async def test_dead_man_release_stops_following(harness):
     assert moved(harness.q(), q_released) < 1e-6
     assert harness.max_speed_since(t) < 1e-3
     state = await twin_state(harness.endpoints.twin_url, lambda m: True)
-    assert state["teleop"]["engaged"] is False and state["teleop"]["hold_reason"] in ("released", "not_engaged")
+    assert state["teleop"]["engaged"] is False
+    # released — unless a host stall meanwhile tripped the program's watchdog (re-arming: the
+    # program is not ready) or froze the input (a stall names that disengage)
+    assert state["teleop"]["hold_reason"] in ("released", "not_engaged") or (
+        state["teleop"]["hold_reason"] in ("program_not_ready", "host_stall") and harness.app.stalls.count > stalls)
 
 
 async def test_stale_input_holds_disengages_and_needs_reengage(harness):
