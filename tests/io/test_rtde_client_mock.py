@@ -81,10 +81,13 @@ async def test_protocol_v1_fallback_streams_at_controller_rate(mock):
     recipe = await client.setup_outputs(("timestamp", "robot_mode"), None)
     assert recipe.recipe_id is None
     await client.start()
-    await asyncio.sleep(0.2)
+    deadline = time.monotonic() + 5.0  # ~0.1 s of streaming; longer where a host stall pauses the mock
+    while len(received) <= 50 and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)
     client.close()
     assert len(received) > 50 and received[-1][1] == 7
-    assert round((received[-1][0] - received[-2][0]) * 500) == 1
+    # every cycle's package: the controller's timestamps step by its 2 ms (500 Hz)
+    assert {round((b[0] - a[0]) * 500) for a, b in zip(received, received[1:])} == {1}
 
 
 async def test_not_found_output_and_input(mock):
