@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from test_sources import write_video
 
+from grasplook.daemon.stalls import StallMonitor
 from grasplook.video.errors import VideoSourceError
 from grasplook.video.factory import SourceFactory
 from grasplook.video.header import decode_frame
@@ -114,13 +115,16 @@ async def test_recording_at_its_own_rate_hands_over_the_jpeg():
     entries = (VideoSettings(id="rec", source="mock:tool", fps=50.0, record_rate_hz=5.0),)
     hub = VideoHub(entries, lambda entry, stop: _Flaky(10_000))
     written: list = []
+    stalls = StallMonitor()  # host stalls in this process (make test-stalls)
+    stalls.start()
     started_s = time.monotonic()
     hub.set_recorder(lambda channel, t_s, jpeg: written.append((channel, t_s, jpeg)))
     frames = await _collect(hub, 1.0, wanted=lambda index: False)
     ran_s = time.monotonic() - started_s  # the 1 s and the stop, longer where a host stall came in them
+    stalls.stop()
     assert frames == []
-    # 5 a second, plus the first frame and the one catch-up the schedule allows after a stall
-    assert 3 <= len(written) <= 5 * ran_s + 2, (len(written), ran_s)
+    # 5 a second, plus the first frame and the one catch-up the schedule allows after each stall
+    assert 3 <= len(written) <= 5 * ran_s + 2 + stalls.count, (len(written), ran_s, stalls.count)
     channel, t_s, jpeg = written[-1]
     # the finished JPEG as bytes: base64 and JSON happen in the video recorder's child
     assert channel == "video/rec" and isinstance(jpeg, bytes) and jpeg[:2] == b"\xff\xd8"
