@@ -75,6 +75,13 @@ class Reply:
     received_s: float
 
 
+def _hand_that_holds() -> OperatorHand:
+    """A hand that never carries on by itself (the scripts in tests/remote/scenario.py press again)."""
+    hand = OperatorHand(carry_on=lambda: False)
+    hand.may_carry_on = False
+    return hand
+
+
 @dataclass
 class RemoteOperator:
     whip_url: str
@@ -94,7 +101,7 @@ class RemoteOperator:
     location: str | None = None
     seq: int = 0
     re_engages: int = 0  # presses again after a disengage on the way (tests/remote/scenario.py)
-    hand: OperatorHand = field(default_factory=lambda: _hand_that_holds())
+    hand: OperatorHand = field(default_factory=_hand_that_holds)
     hold_m: tuple = (0.0, 0.0, 0.0)  # where the script holds the handle
     sent: dict = field(default_factory=dict)  # seq -> monotonic send time
     _ids = itertools.count(1)
@@ -214,9 +221,3 @@ class RemoteOperator:
         if self.pc is not None:
             await self.pc.close()
 
-
-def _hand_that_holds() -> OperatorHand:
-    """A hand that never carries on by itself (the scripts in tests/remote/scenario.py press again)."""
-    hand = OperatorHand(carry_on=lambda: False)
-    hand.may_carry_on = False
-    return hand
