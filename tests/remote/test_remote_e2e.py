@@ -65,7 +65,8 @@ async def test_remote_operator_drives_follows_releases_and_stops_on_a_silent_lin
     await op.connect()
     try:
         delta = (-0.02, 0.0, -0.01)
-        error = await scenario.engage_and_follow(op, observer, delta)
+        # (up to 30 s: under make test-stalls a stall every ~2 s can disengage several settles in a row)
+        error = await scenario.engage_and_follow(op, observer, delta, settle_s=30.0)
         assert error < scenario.FOLLOW_M, f"the tool is {error * 1e3:.1f} mm from handle x scale"
         # every accepted packet answered on the same channel, engaged and following
         assert len(op.replies) > 0.9 * op.seq
