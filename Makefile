@@ -58,7 +58,7 @@ lint: $(STAMP)
 
 # Two pytest-xdist workers where there are two CPUs or more, one process on one CPU: a module at
 # a time each, the browser modules in one lane, the longest first (tests/run_order.py). On 2 vCPUs
-# two workers took 464 s against 695 s in one process, and a clean clone's `make test` 521-539 s (docs/benchmarks.md, "Install and the test
+# two workers took 464 s against 695 s in one process (docs/benchmarks.md, "Install and the test
 # suite"). TEST_WORKERS=N runs N workers, TEST_WORKERS=0 one process.
 TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 1); [ "$$n" -ge 2 ] && echo 2 || echo 0)
 PARALLEL := $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)

@@ -8,9 +8,8 @@ itself. Daemons the tests spawn inherit this through their environment.
 Leaks fail the suite where they happen, not minutes later as a slow machine: once a test
 module's fixtures are torn down, a test thread left under SCHED_FIFO, a changed child class (an
 in-process daemon that did not put it back: every later perception child would run SCHED_IDLE
-and starve beside CPU hogs), child
-processes or threads still alive fail that module's last test, and are undone or ended so the
-rest of the run does not pay for them.
+and starve beside CPU hogs), child processes or threads still alive fail that module's last
+test, and are undone or ended so the rest of the run does not pay for them.
 
 Property tests check behaviour, not speed (speed is measured in bench/): no per-example
 deadline, which a loaded CI machine would trip at random.

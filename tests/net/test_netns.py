@@ -14,7 +14,7 @@ import pytest
 
 from tests.net import netns
 from tests.net.impairment import PROFILES
-from tests.net.unstalled import Unstalled
+from tests.unstalled import Unstalled
 
 pytestmark = pytest.mark.skipif(netns.available() is not None, reason=str(netns.available()))
 # `make test` measures lan and continental; `make test-wan` every profile (as tests/remote)

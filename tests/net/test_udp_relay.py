@@ -13,7 +13,7 @@ import pytest
 
 from tests.net.impairment import PROFILES, Profile, from_rtt
 from tests.net.udp_relay import UdpRelay
-from tests.net.unstalled import Unstalled
+from tests.unstalled import Unstalled
 
 REQUEST = struct.Struct("!Id44x")  # sequence, send time: 52 bytes like a GLH1 packet
 REPLY = struct.Struct("!Id32x")  # 44 bytes like a GLF1 reply

@@ -9,7 +9,7 @@
 
 The dead-man is worked by an `OperatorHand` (grasplook/mocks/haptic/operator.py, where the rules
 are stated), as the other tests' senders work it: it never lets go of a press by itself unless a
-test gives it ``carry_on`` (``operator.hand.carry_on = ...; operator.hand.may_carry_on = True``).
+test says when it may (``operator.carry_on_after(log)``).
 
 The channels are opened as docs/protocol.md says a client opens them: `haptic` and `twin`
 unordered with no retransmissions, `command` reliable and ordered.
@@ -25,6 +25,7 @@ import ssl
 import struct
 import time
 import urllib.parse
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
@@ -33,6 +34,7 @@ from aiortc.rtcconfiguration import RTCIceTransportPolicy
 from grasplook.mocks.haptic.operator import OperatorHand
 from grasplook.twin import compact
 from grasplook.video.header import FrameAssembler
+from tests.e2e.daemon import stopped_by
 from tests.net import netns
 
 GLH1 = struct.Struct("<4sIdddddI")
@@ -105,6 +107,12 @@ class RemoteOperator:
     hold_m: tuple = (0.0, 0.0, 0.0)  # where the script holds the handle
     sent: dict = field(default_factory=dict)  # seq -> monotonic send time
     _ids = itertools.count(1)
+
+    def carry_on_after(self, log: Callable[[], str], reasons: tuple[str, ...] = ("host_stall",)) -> None:
+        """Let go and press again after a disengage the daemon's *log* names in *reasons* (a host
+        stall), and only then (``stopped_by``), as `Daemon.operator` (tests/e2e/daemon.py) does."""
+        self.hand.carry_on = lambda: stopped_by(log(), reasons)
+        self.hand.may_carry_on = True
 
     @property
     def state(self) -> dict | None:

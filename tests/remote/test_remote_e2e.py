@@ -10,7 +10,6 @@ import time
 
 import pytest
 
-from tests.e2e.daemon import stopped_by
 from tests.remote import scenario, turn
 from tests.remote.cell import Cell
 from tests.remote.client import RemoteOperator, post
@@ -114,7 +113,7 @@ async def test_a_reconnect_resumes_nothing_without_a_release_and_a_press(cell):
     observer = cell.observer
     await scenario.wait_ready(observer)
     first = RemoteOperator(cell.whip_url, cell.token, cell.cafile)
-    carry_on_after_a_stall(first, cell)
+    first.carry_on_after(cell.daemon.log)
     await first.connect()
     try:
         await scenario.hold(first, (0.0, 0.0, 0.0), 0.3, buttons=0)
@@ -143,7 +142,7 @@ async def test_one_remote_driver_at_a_time(cell):
     await scenario.wait_ready(observer)
     first = RemoteOperator(cell.whip_url, cell.token, cell.cafile)
     second = RemoteOperator(cell.whip_url, cell.token, cell.cafile)
-    carry_on_after_a_stall(first, cell)
+    first.carry_on_after(cell.daemon.log)
     await first.connect()
     await second.connect()
     try:
@@ -172,13 +171,6 @@ async def test_one_remote_driver_at_a_time(cell):
     finally:
         await first.close()
         await second.close()
-
-
-def carry_on_after_a_stall(op: RemoteOperator, cell) -> None:
-    """The operator's hand lets go and presses again after a disengage a host stall caused (the
-    daemon's log names it), as the other tests' operators do (tests/e2e/daemon.py)."""
-    op.hand.carry_on = lambda: stopped_by(cell.daemon.log(), ("host_stall",))
-    op.hand.may_carry_on = True
 
 
 def test_a_viewer_reads_the_twin_and_cannot_drive(cell, tmp_path):

@@ -11,9 +11,9 @@ from grasplook.twin.client import TwinClient
 from grasplook.twin.pacing import VideoPacer
 from grasplook.video.errors import FrameHeaderError
 from grasplook.video.header import FrameAssembler, FrameHeader, encode_frame, is_frame_part, split_frame
-from tests.net.unstalled import Unstalled
 from tests.twin.rate_relay import RateRelay
 from tests.twin.test_server_compact import MovingScene, make_server
+from tests.unstalled import Unstalled
 
 
 def test_a_frame_in_parts_on_literal_bytes_and_back():

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from test_sources import write_video
 
-from grasplook.daemon.stalls import StallMonitor
 from grasplook.video.errors import VideoSourceError
 from grasplook.video.factory import SourceFactory
 from grasplook.video.header import decode_frame
@@ -20,6 +19,7 @@ from grasplook.video.hub import VideoHub
 from grasplook.video.settings import VideoSettings
 from grasplook.video.sources import Capture, VideoSource, now_pair
 from grasplook.video.worker import compressed_image
+from tests.unstalled import Unstalled
 
 
 async def _collect(hub: VideoHub, seconds: float, wanted=lambda index: True) -> list:
@@ -115,13 +115,11 @@ async def test_recording_at_its_own_rate_hands_over_the_jpeg():
     entries = (VideoSettings(id="rec", source="mock:tool", fps=50.0, record_rate_hz=5.0),)
     hub = VideoHub(entries, lambda entry, stop: _Flaky(10_000))
     written: list = []
-    stalls = StallMonitor()  # host stalls in this process (make test-stalls)
-    stalls.start()
-    started_s = time.monotonic()
-    hub.set_recorder(lambda channel, t_s, jpeg: written.append((channel, t_s, jpeg)))
-    frames = await _collect(hub, 1.0, wanted=lambda index: False)
-    ran_s = time.monotonic() - started_s  # the 1 s and the stop, longer where a host stall came in them
-    stalls.stop()
+    with Unstalled() as stalls:  # host stalls in this process (make test-stalls)
+        started_s = time.monotonic()
+        hub.set_recorder(lambda channel, t_s, jpeg: written.append((channel, t_s, jpeg)))
+        frames = await _collect(hub, 1.0, wanted=lambda index: False)
+        ran_s = time.monotonic() - started_s  # the 1 s and the stop, longer where a host stall came in them
     assert frames == []
     # 5 a second, plus the first frame and the one catch-up the schedule allows after each stall
     assert 3 <= len(written) <= 5 * ran_s + 2 + stalls.count, (len(written), ran_s, stalls.count)
