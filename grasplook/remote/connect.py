@@ -163,6 +163,13 @@ class Connector:
         return transport.get_extra_info("sockname")[1]
 
     def _echo(self, link: Any, message: bytes | str) -> None:
+        # The gateway's side of `link` opens when our DCEP OPEN arrives, ours only when its ACK
+        # does: on a lossy path its first pings come before that. aiortc refuses a send on a
+        # channel not yet open with InvalidStateError, raised inside its SCTP receive loop, and
+        # that takes the whole association (every channel) down. Such a ping goes unanswered:
+        # the gateway counts it lost.
+        if link.readyState != "open":
+            return
         link.send(message)
         self._rate.add(time.monotonic(), len(message))
 

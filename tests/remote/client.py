@@ -179,7 +179,10 @@ class RemoteOperator:
         self.messages.append(json.loads(message))
 
     def _on_link(self, message) -> None:
-        self.channels["link"].send(message)  # the gateway's ping, echoed unchanged
+        # the gateway's ping, echoed unchanged — once our side is open (grasplook.remote.connect's
+        # _echo says why: a send before would take the association down)
+        if self.channels["link"].readyState == "open":
+            self.channels["link"].send(message)
         if isinstance(message, bytes) and len(message) == PING.size:  # same host, same clock: its one-way time
             self.pings.append((time.monotonic(), time.monotonic() - PING.unpack(message)[2]))
 

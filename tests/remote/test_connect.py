@@ -65,3 +65,22 @@ def test_mock_haptic_over_webrtc_and_its_refusals(cell):
     plain = grasplook("haptic-bridge", "--simulate", "--webrtc", cell.whip_url.replace("https", "http"),
                       "--token", cell.token)
     assert plain.returncode == 2 and "https://" in plain.stderr
+
+
+async def test_a_ping_before_the_link_channel_opens_goes_unanswered_without_raising():
+    """On a lossy path the gateway's first pings arrive before our DCEP ACK: a send then raised
+    aiortc's InvalidStateError inside its SCTP receive loop and closed every channel (seen under
+    `poor`). A real aiortc channel, not yet open: the echo is dropped, not sent."""
+    from aiortc import RTCPeerConnection
+
+    from grasplook.remote.connect import Connector, Endpoint
+
+    pc = RTCPeerConnection()
+    try:
+        link = pc.createDataChannel("link", ordered=False, maxRetransmits=0)
+        assert link.readyState == "connecting"
+        connector = Connector(Endpoint("https://127.0.0.1:1/webrtc", "token"))
+        connector._echo(link, b"GLP1" + bytes(12))
+        assert link.bufferedAmount == 0
+    finally:
+        await pc.close()
